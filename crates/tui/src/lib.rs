@@ -1,0 +1,1 @@
+//! Terminal dashboard and teleop for the RoverHatGen2 (in progress).
