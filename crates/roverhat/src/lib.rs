@@ -1,0 +1,1 @@
+//! Host SDK for the RoverHatGen2 (in progress).

@@ -1,0 +1,1 @@
+//! Digital twin of the RoverHatGen2 (in progress).
