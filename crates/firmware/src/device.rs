@@ -1,0 +1,927 @@
+//! The device: one state machine for UART, BLE, motors, telemetry and NVM.
+
+use crate::hal::{code_to_amps, Board, CurrentSense, Imu, ImuSample, Tof};
+use crate::io::{
+    BleAction, BleEvent, BleState, ButtonState, Deadlines, Input, Leds, Notification, NvmWrite,
+    Output, ResetCause, Role, StickReport, WriteOutcome,
+};
+use crate::queue::Ring;
+use crate::settings::{self, Settings, SlotInfo};
+use crate::time::{Duration, Instant};
+use crate::timers::{Timer, Timers};
+use roverhat_protocol::accumulator::{CommandAccumulator, Feed};
+use roverhat_protocol::ble::{
+    parse_command_write, parse_mailbox_write, CommandResponse, Telemetry,
+};
+use roverhat_protocol::command::{Command, Mailbox, Motor, Switch, Throttle, Timeout, MAILBOX_LEN};
+use roverhat_protocol::frame::{ResponseFrame, SensorBlock};
+use roverhat_protocol::{CommandId, Error as WireError, ResponseCode};
+
+/// Outputs the queue holds before it refuses more.
+pub const OUTPUT_CAPACITY: usize = 32;
+/// Free queue slots a command needs to be accepted (response, motors, NVM).
+const COMMAND_HEADROOM: usize = 3;
+/// Delay from a successful Set Peripheral State / Set CSA Gains to the reset (D10).
+pub const SETTINGS_RESET_MS: u64 = 500;
+/// Delay from System Reset to the reset (D10).
+pub const SYSTEM_RESET_MS: u64 = 1000;
+/// Telemetry interval (D15).
+pub const TELEMETRY_PERIOD_MS: u64 = 1000;
+/// Delay from packet id 1 to packet id 2 of one interval (D15).
+pub const TELEMETRY_GAP_MS: u64 = 100;
+/// Delay before the radio is started again after it stopped without a link.
+pub const RADIO_RETRY_MS: u64 = 1000;
+
+/// Where a command came from, and so where its response goes (D24).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Link {
+    /// The UART: a 39-byte response frame.
+    Uart,
+    /// The BLE GATT profile: a Command Response notification.
+    Ble,
+}
+
+/// Counts of what the device saw and did since it was created (they survive
+/// power-on resets; they are diagnostics of the twin, not device state).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters {
+    /// Bytes received on the UART.
+    pub uart_bytes: u64,
+    /// UART command frames with a valid checksum.
+    pub frames_accepted: u64,
+    /// UART candidates dropped for a bad checksum (D3).
+    pub crc_drops: u64,
+    /// Partial UART frames discarded by the inter-byte timeout (D4).
+    pub uart_timeouts: u64,
+    /// UART bytes outside any frame.
+    pub bytes_skipped: u64,
+    /// Commands received over BLE (Command characteristic writes).
+    pub ble_commands: u32,
+    /// Responses with code SUCCESS.
+    pub success: u32,
+    /// Responses with code BUSY (D10).
+    pub busy: u32,
+    /// Responses with code INV_PARAM (D6).
+    pub inv_param: u32,
+    /// Responses with code INV_CMD (D5).
+    pub inv_cmd: u32,
+    /// Responses with code FAILURE (D11).
+    pub failure: u32,
+    /// Commands dropped unanswered because the output queue was nearly full.
+    pub commands_dropped: u32,
+    /// Game-controller reports that drove the motors (D20).
+    pub stick_reports: u32,
+    /// Motors stopped by their finite timeout (D8).
+    pub motor_timeouts: u32,
+    /// Telemetry notifications sent (D15).
+    pub telemetry_packets: u32,
+    /// Settings records written and verified.
+    pub nvm_writes: u32,
+    /// Settings writes that failed (D11).
+    pub nvm_failures: u32,
+    /// Sensor reads or gain settings that a driver refused.
+    pub hal_errors: u32,
+    /// Power-on resets, including the first.
+    pub resets: u32,
+    /// BLE events that did not fit the role or state.
+    pub ble_ignored: u32,
+    /// Outputs lost because the queue was full (not reached in normal use).
+    pub outputs_dropped: u32,
+}
+
+/// A read-only picture of the device for hosts of the twin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshot {
+    /// The latest time the device was given.
+    pub now: Instant,
+    /// The applied throttles of motors 1..=4.
+    pub motors: [Throttle; 4],
+    /// Telemetry on or off (D13).
+    pub telemetry: Switch,
+    /// The packet index of the next telemetry interval (D15).
+    pub telemetry_index: u8,
+    /// The BLE role chosen at the last power-on reset.
+    pub role: Role,
+    /// The BLE state.
+    pub ble: BleState,
+    /// The status LEDs.
+    pub leds: Leds,
+    /// The settings in force. MODI and CSA gains change only at a reset;
+    /// dead zones and bond change at once.
+    pub settings: Settings,
+    /// The newest settings in NVM (ahead of `settings` while a reset is
+    /// pending after Set Peripheral State or Set CSA Gains).
+    pub stored_settings: Settings,
+    /// The NVM slot holding `stored_settings`; `None` when on defaults.
+    pub nvm_slot: Option<SlotInfo>,
+    /// When the pending power-on reset happens (D10).
+    pub reset_pending: Option<Instant>,
+    /// Every armed deadline.
+    pub deadlines: Deadlines,
+    /// The level of SW1.
+    pub sw1: ButtonState,
+    /// The last game-controller report after the dead zones (D20).
+    pub sticks: StickReport,
+    /// Counters.
+    pub counters: Counters,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    Imu,
+    Currents,
+}
+
+fn bump(c: &mut u32) {
+    *c = c.saturating_add(1);
+}
+
+/// The throttle for stick value `v` with dead zone `dz` (D20): zero inside
+/// the dead zone, else `v * 100 / 32767` truncated toward zero, clamped.
+///
+/// ```
+/// use roverhat_firmware::stick_throttle;
+/// assert_eq!(stick_throttle(20, 20).get(), 0);
+/// assert_eq!(stick_throttle(-21, 20).get(), 0); // -2100 / 32767 truncates to 0
+/// assert_eq!(stick_throttle(16384, 20).get(), 50);
+/// assert_eq!(stick_throttle(-32768, 0).get(), -100);
+/// ```
+#[must_use]
+pub fn stick_throttle(v: i16, dead_zone: u16) -> Throttle {
+    let v = i32::from(v);
+    if v.unsigned_abs() <= u32::from(dead_zone) {
+        return Throttle::ZERO;
+    }
+    Throttle::saturating(i64::from(v * 100 / 32767))
+}
+
+/// Sets motor `i` in `m` and disarms its timeout (D8: a new throttle
+/// replaces a pending timeout).
+fn set_motor(m: &mut [Throttle; 4], timers: &mut Timers, i: u8, t: Throttle) {
+    if let Some(slot) = m.get_mut(usize::from(i)) {
+        *slot = t;
+    }
+    timers.clear(Timer::Motor(i));
+}
+
+fn dead_zone(v: i16, dz: u16) -> i16 {
+    if i32::from(v).unsigned_abs() <= u32::from(dz) {
+        0
+    } else {
+        v
+    }
+}
+
+/// The RoverHatGen2, as a sans-IO state machine over a [`Board`].
+///
+/// See the [crate docs](crate) for the calling rule.
+#[derive(Debug)]
+pub struct Device<B: Board> {
+    board: B,
+    now: Instant,
+    sw1: ButtonState,
+    role: Role,
+    ble: BleState,
+    leds: Leds,
+    motors: [Throttle; 4],
+    telemetry: Switch,
+    telemetry_index: u8,
+    phase: Phase,
+    active: Settings,
+    stored: Settings,
+    slot: Option<SlotInfo>,
+    reset_cause: ResetCause,
+    uart: CommandAccumulator,
+    mailbox: Mailbox,
+    sticks: StickReport,
+    timers: Timers,
+    queue: Ring<Output, OUTPUT_CAPACITY>,
+    motors_dirty: bool,
+    leds_dirty: bool,
+    counters: Counters,
+}
+
+impl<B: Board> Device<B> {
+    /// Powers the device on at `now` with SW1 at level `sw1`: a power-on
+    /// reset (D12) that loads the settings from NVM and picks the role.
+    ///
+    /// The first outputs are `Reset(PowerOn)`, the LEDs, and the radio start.
+    pub fn new(board: B, now: Instant, sw1: ButtonState) -> Device<B> {
+        let mut dev = Device {
+            board,
+            now,
+            sw1,
+            role: Role::Central,
+            ble: BleState::Idle,
+            leds: Leds::default(),
+            motors: [Throttle::ZERO; 4],
+            telemetry: Switch::Off,
+            telemetry_index: 0,
+            phase: Phase::Imu,
+            active: Settings::DEFAULT,
+            stored: Settings::DEFAULT,
+            slot: None,
+            reset_cause: ResetCause::SystemReset,
+            uart: CommandAccumulator::new(),
+            mailbox: [0; MAILBOX_LEN],
+            sticks: StickReport::default(),
+            timers: Timers::default(),
+            queue: Ring::new(),
+            motors_dirty: false,
+            leds_dirty: false,
+            counters: Counters::default(),
+        };
+        dev.power_on_reset(ResetCause::PowerOn);
+        dev
+    }
+
+    /// Feeds one input that arrived at `now`.
+    ///
+    /// Deadlines that fell at or before `now` are handled first, as
+    /// [`Device::handle_timeout`] would. A command's response is queued
+    /// before this returns (D23). Time never goes backwards: an earlier
+    /// `now` than the last one is taken as the last one.
+    pub fn handle(&mut self, now: Instant, input: Input<'_>) {
+        self.handle_timeout(now);
+        match input {
+            Input::Uart(bytes) => self.on_uart(bytes),
+            Input::Ble(event) => self.on_ble(event),
+            Input::Sw1(level) => self.sw1 = level,
+        }
+    }
+
+    /// Handles every deadline at or before `now`, earliest first.
+    pub fn handle_timeout(&mut self, now: Instant) {
+        self.now = self.now.max(now);
+        // Each firing disarms its timer or re-arms it after `now`, so this
+        // ends; the bound is a second guard.
+        for _ in 0..32 {
+            let Some((timer, at)) = self.timers.next_due(self.now) else {
+                return;
+            };
+            self.timers.clear(timer);
+            self.fire(timer, at);
+        }
+    }
+
+    /// When [`Device::handle_timeout`] next has work; `None` if nothing is
+    /// pending.
+    #[must_use]
+    pub fn poll_timeout(&self) -> Option<Instant> {
+        self.timers.next()
+    }
+
+    /// The next output, oldest first; `None` when there is none.
+    ///
+    /// When the queue was full, motor and LED changes are not lost: the
+    /// latest state is delivered once the queue has drained.
+    pub fn poll_output(&mut self) -> Option<Output> {
+        if let Some(out) = self.queue.pop() {
+            return Some(out);
+        }
+        if self.motors_dirty {
+            self.motors_dirty = false;
+            return Some(Output::Motors(self.motors));
+        }
+        if self.leds_dirty {
+            self.leds_dirty = false;
+            return Some(Output::Leds(self.leds));
+        }
+        None
+    }
+
+    /// An external power-on reset at `now` (reset pin, power cycle with the
+    /// NVM kept). SW1's level as last reported picks the role.
+    pub fn reset(&mut self, now: Instant) {
+        self.now = self.now.max(now);
+        self.power_on_reset(ResetCause::External);
+    }
+
+    /// The board.
+    pub fn board(&self) -> &B {
+        &self.board
+    }
+
+    /// The board, writable (to update models behind the drivers).
+    pub fn board_mut(&mut self) -> &mut B {
+        &mut self.board
+    }
+
+    /// Gives the board back.
+    pub fn into_board(self) -> B {
+        self.board
+    }
+
+    /// The applied throttles of motors 1..=4.
+    #[must_use]
+    pub fn motors(&self) -> [Throttle; 4] {
+        self.motors
+    }
+
+    /// The BLE role.
+    #[must_use]
+    pub fn role(&self) -> Role {
+        self.role
+    }
+
+    /// The BLE state.
+    #[must_use]
+    pub fn ble_state(&self) -> BleState {
+        self.ble
+    }
+
+    /// The status LEDs.
+    #[must_use]
+    pub fn leds(&self) -> Leds {
+        self.leds
+    }
+
+    /// Telemetry on or off.
+    #[must_use]
+    pub fn telemetry(&self) -> Switch {
+        self.telemetry
+    }
+
+    /// The settings in force.
+    #[must_use]
+    pub fn settings(&self) -> Settings {
+        self.active
+    }
+
+    /// When the pending power-on reset happens, if one is pending (D10).
+    #[must_use]
+    pub fn reset_pending(&self) -> Option<Instant> {
+        self.timers.get(Timer::Reset)
+    }
+
+    /// The counters.
+    #[must_use]
+    pub fn counters(&self) -> Counters {
+        let mut c = self.counters;
+        let s = self.uart.stats();
+        c.uart_bytes = s.bytes;
+        c.frames_accepted = s.frames;
+        c.crc_drops = s.crc_errors;
+        c.uart_timeouts = s.timeouts;
+        c.bytes_skipped = s.skipped;
+        c
+    }
+
+    /// Everything at once.
+    #[must_use]
+    pub fn snapshot(&self) -> Snapshot {
+        let t = |timer| self.timers.get(timer);
+        Snapshot {
+            now: self.now,
+            motors: self.motors,
+            telemetry: self.telemetry,
+            telemetry_index: self.telemetry_index,
+            role: self.role,
+            ble: self.ble,
+            leds: self.leds,
+            settings: self.active,
+            stored_settings: self.stored,
+            nvm_slot: self.slot,
+            reset_pending: t(Timer::Reset),
+            deadlines: Deadlines {
+                motors: [
+                    t(Timer::Motor(0)),
+                    t(Timer::Motor(1)),
+                    t(Timer::Motor(2)),
+                    t(Timer::Motor(3)),
+                ],
+                reset: t(Timer::Reset),
+                inter_byte: t(Timer::InterByte),
+                telemetry: t(Timer::Telemetry),
+                radio_retry: t(Timer::RadioRetry),
+            },
+            sw1: self.sw1,
+            sticks: self.sticks,
+            counters: self.counters(),
+        }
+    }
+
+    /// Runs command `id` with parameters `mailbox` as if it had arrived on
+    /// `link`, queues its response there and returns the code.
+    ///
+    /// This is what a UART frame or a BLE Command write does; it is public
+    /// for hosts that inject commands without framing them.
+    pub fn command(
+        &mut self,
+        now: Instant,
+        link: Link,
+        id: CommandId,
+        mailbox: &Mailbox,
+    ) -> Option<ResponseCode> {
+        self.handle_timeout(now);
+        self.run_and_respond(link, id, mailbox)
+    }
+
+    // ---- outputs -------------------------------------------------------
+
+    fn emit(&mut self, out: Output) {
+        if let Err(out) = self.queue.push(out) {
+            match out {
+                Output::Motors(_) => self.motors_dirty = true,
+                Output::Leds(_) => self.leds_dirty = true,
+                _ => bump(&mut self.counters.outputs_dropped),
+            }
+        }
+    }
+
+    fn set_motors(&mut self, motors: [Throttle; 4]) {
+        if motors != self.motors {
+            self.motors = motors;
+            self.emit(Output::Motors(motors));
+        }
+    }
+
+    fn set_ble(&mut self, state: BleState) {
+        self.ble = state;
+        let leds = Leds::show(self.role, state);
+        if leds != self.leds {
+            self.leds = leds;
+            self.emit(Output::Leds(leds));
+        }
+    }
+
+    fn start_radio(&mut self) {
+        self.timers.clear(Timer::RadioRetry);
+        let action = match self.role {
+            Role::Central => BleAction::StartScanning {
+                bond: self.active.bond,
+            },
+            Role::Peripheral => BleAction::StartAdvertising,
+        };
+        self.emit(Output::Ble(action));
+    }
+
+    // ---- timers --------------------------------------------------------
+
+    fn after(&self, base: Instant, ms: u64) -> Instant {
+        let at = base + Duration::from_millis(ms);
+        if at <= self.now {
+            self.now + Duration::from_millis(ms)
+        } else {
+            at
+        }
+    }
+
+    fn fire(&mut self, timer: Timer, at: Instant) {
+        match timer {
+            Timer::Motor(i) => {
+                let mut m = self.motors;
+                if let Some(slot) = m.get_mut(usize::from(i)) {
+                    *slot = Throttle::ZERO;
+                }
+                bump(&mut self.counters.motor_timeouts);
+                self.set_motors(m);
+            }
+            Timer::InterByte => {
+                self.uart.poll_timeout(self.now.as_micros());
+                self.sync_inter_byte();
+            }
+            Timer::Reset => self.power_on_reset(self.reset_cause),
+            Timer::Telemetry => self.telemetry_tick(at),
+            Timer::RadioRetry => {
+                if self.ble == BleState::Idle {
+                    self.start_radio();
+                }
+            }
+        }
+    }
+
+    fn sync_inter_byte(&mut self) {
+        let at = self.uart.deadline_us().map(Instant::from_micros);
+        self.timers.set(Timer::InterByte, at);
+    }
+
+    // ---- power-on reset (D12) -------------------------------------------
+
+    fn power_on_reset(&mut self, cause: ResetCause) {
+        if self.ble.is_connected() {
+            self.emit(Output::Ble(BleAction::Disconnect));
+        }
+        self.emit(Output::Reset(cause));
+        bump(&mut self.counters.resets);
+        self.timers.clear_all();
+        self.uart.clear();
+        self.mailbox = [0; MAILBOX_LEN];
+        self.sticks = StickReport::default();
+        self.set_motors([Throttle::ZERO; 4]);
+        self.telemetry = Switch::Off;
+        self.telemetry_index = 0;
+        self.phase = Phase::Imu;
+
+        let loaded = settings::load(self.board.nvm());
+        self.active = loaded.settings;
+        self.stored = loaded.settings;
+        self.slot = loaded.slot;
+        for (motor, gain) in Motor::ALL.into_iter().zip(self.active.gains) {
+            if self.board.current().set_gain(motor, gain).is_err() {
+                bump(&mut self.counters.hal_errors);
+            }
+        }
+
+        self.role = match self.sw1 {
+            ButtonState::Pressed => Role::Peripheral,
+            ButtonState::Released => Role::Central,
+        };
+        self.set_ble(BleState::Idle);
+        self.start_radio();
+    }
+
+    // ---- UART ----------------------------------------------------------
+
+    fn on_uart(&mut self, bytes: &[u8]) {
+        let now_us = self.now.as_micros();
+        let mut rest = bytes;
+        loop {
+            match self.uart.feed_at(now_us, rest) {
+                Feed::Consumed => break,
+                Feed::Frame { frame, rest: r } => {
+                    self.run_and_respond(Link::Uart, frame.command_id, &frame.mailbox);
+                    rest = r;
+                }
+                Feed::Dropped { rest: r, .. } => rest = r,
+            }
+        }
+        self.sync_inter_byte();
+    }
+
+    // ---- commands --------------------------------------------------------
+
+    fn run_and_respond(
+        &mut self,
+        link: Link,
+        id: CommandId,
+        mailbox: &Mailbox,
+    ) -> Option<ResponseCode> {
+        if self.queue.free() < COMMAND_HEADROOM {
+            bump(&mut self.counters.commands_dropped);
+            return None;
+        }
+        let code = self.execute(id, mailbox);
+        let c = &mut self.counters;
+        bump(match code {
+            ResponseCode::Success => &mut c.success,
+            ResponseCode::Busy => &mut c.busy,
+            ResponseCode::InvParam => &mut c.inv_param,
+            ResponseCode::InvCmd => &mut c.inv_cmd,
+            ResponseCode::Failure | ResponseCode::Unknown(_) => &mut c.failure,
+        });
+        match link {
+            Link::Uart => {
+                let sensors = if self.telemetry.is_on() {
+                    self.sample()
+                } else {
+                    SensorBlock::default()
+                };
+                let frame = ResponseFrame::new(id, code, sensors);
+                self.emit(Output::Uart(frame.to_bytes()));
+            }
+            Link::Ble => {
+                let rsp = CommandResponse {
+                    command_id: id,
+                    code,
+                };
+                self.emit(Output::BleNotify(Notification::CommandResponse(rsp)));
+            }
+        }
+        Some(code)
+    }
+
+    fn execute(&mut self, id: CommandId, mailbox: &Mailbox) -> ResponseCode {
+        if !id.is_known() {
+            return ResponseCode::InvCmd; // D5
+        }
+        // D10: during the reset window only Kill and NOP get through.
+        if self.timers.get(Timer::Reset).is_some()
+            && !matches!(id, CommandId::KillAll | CommandId::Nop)
+        {
+            return ResponseCode::Busy;
+        }
+        let cmd = match Command::decode(id, mailbox) {
+            Ok(cmd) => cmd,
+            Err(WireError::UnknownCommand(_)) => return ResponseCode::InvCmd,
+            // D6: nothing has changed yet.
+            Err(_) => return ResponseCode::InvParam,
+        };
+        let mut m = self.motors;
+        let timers = &mut self.timers;
+        match cmd {
+            Command::SetMotor1(t) => set_motor(&mut m, timers, 0, t),
+            Command::SetMotor2(t) => set_motor(&mut m, timers, 1, t),
+            Command::SetMotor3(t) => set_motor(&mut m, timers, 2, t),
+            Command::SetMotor4(t) => set_motor(&mut m, timers, 3, t),
+            Command::SetMotors12([a, b]) => {
+                set_motor(&mut m, timers, 0, a);
+                set_motor(&mut m, timers, 1, b);
+            }
+            Command::SetMotors34([a, b]) => {
+                set_motor(&mut m, timers, 2, a);
+                set_motor(&mut m, timers, 3, b);
+            }
+            Command::SetAll(ts) => {
+                for (i, t) in (0u8..).zip(ts) {
+                    set_motor(&mut m, timers, i, t);
+                }
+            }
+            Command::KillAll => {
+                for i in 0..4 {
+                    set_motor(&mut m, timers, i, Throttle::ZERO);
+                }
+            }
+            Command::SetAllFinite(entries) => {
+                for (i, e) in (0u8..).zip(entries) {
+                    match e.timeout {
+                        Timeout::Unchanged => {}
+                        Timeout::Forever => set_motor(&mut m, timers, i, e.throttle),
+                        Timeout::After(ms) => {
+                            set_motor(&mut m, timers, i, e.throttle);
+                            let at = self.now + Duration::from_millis(u64::from(ms.get()));
+                            timers.arm(Timer::Motor(i), at);
+                        }
+                    }
+                }
+            }
+            Command::SystemReset => {
+                self.schedule_reset(ResetCause::SystemReset, SYSTEM_RESET_MS);
+                return ResponseCode::Success;
+            }
+            Command::Nop => return ResponseCode::Success,
+            Command::ControlTelemetry(s) => {
+                self.telemetry = s;
+                self.update_telemetry_schedule();
+                return ResponseCode::Success;
+            }
+            Command::SetDeadZones(dz) => {
+                let mut new = self.stored;
+                new.dead_zones = dz;
+                return match self.store(new) {
+                    Ok(()) => {
+                        self.active.dead_zones = dz;
+                        ResponseCode::Success
+                    }
+                    Err(()) => ResponseCode::Failure,
+                };
+            }
+            Command::SetPeripheralState { state, .. } => {
+                let mut new = self.stored;
+                new.modi = state;
+                return self.store_and_reset(new);
+            }
+            Command::SetCsaGains(gains) => {
+                let mut new = self.stored;
+                new.gains = gains;
+                return self.store_and_reset(new);
+            }
+        }
+        self.set_motors(m);
+        ResponseCode::Success
+    }
+
+    fn schedule_reset(&mut self, cause: ResetCause, ms: u64) {
+        self.reset_cause = cause;
+        let at = self.now + Duration::from_millis(ms);
+        self.timers.arm(Timer::Reset, at);
+    }
+
+    fn store_and_reset(&mut self, new: Settings) -> ResponseCode {
+        match self.store(new) {
+            Ok(()) => {
+                self.schedule_reset(ResetCause::SettingsChanged, SETTINGS_RESET_MS);
+                ResponseCode::Success
+            }
+            Err(()) => ResponseCode::Failure,
+        }
+    }
+
+    /// Writes `new` to NVM; on success it is the newest stored record.
+    fn store(&mut self, new: Settings) -> Result<(), ()> {
+        let result = settings::save(self.board.nvm(), self.slot, &new);
+        let SlotInfo { slot, sequence } = settings::next_slot(self.slot);
+        let outcome = match result {
+            Ok(info) => {
+                self.slot = Some(info);
+                self.stored = new;
+                bump(&mut self.counters.nvm_writes);
+                WriteOutcome::Verified
+            }
+            Err(_) => {
+                bump(&mut self.counters.nvm_failures);
+                WriteOutcome::Failed
+            }
+        };
+        self.emit(Output::NvmWrite(NvmWrite {
+            slot,
+            sequence,
+            outcome,
+        }));
+        match outcome {
+            WriteOutcome::Verified => Ok(()),
+            WriteOutcome::Failed => Err(()),
+        }
+    }
+
+    // ---- sensors ---------------------------------------------------------
+
+    fn read_imu(&mut self) -> ImuSample {
+        match self.board.imu().read() {
+            Ok(s) => s,
+            Err(_) => {
+                bump(&mut self.counters.hal_errors);
+                ImuSample::default()
+            }
+        }
+    }
+
+    fn read_tof(&mut self) -> u16 {
+        // D14: the TOF sits on the MODI module.
+        if !self.active.modi.is_on() {
+            return 0;
+        }
+        match self.board.tof().read_mm() {
+            Ok(mm) => mm,
+            Err(_) => {
+                bump(&mut self.counters.hal_errors);
+                0
+            }
+        }
+    }
+
+    fn read_currents(&mut self) -> [f32; 4] {
+        let mut out = [0.0f32; 4];
+        for ((slot, motor), gain) in out.iter_mut().zip(Motor::ALL).zip(self.active.gains) {
+            match self.board.current().read_code(motor) {
+                Ok(code) => *slot = code_to_amps(code, gain),
+                Err(_) => bump(&mut self.counters.hal_errors),
+            }
+        }
+        out
+    }
+
+    fn sample(&mut self) -> SensorBlock {
+        let imu = self.read_imu();
+        let tof_mm = self.read_tof();
+        let currents = self.read_currents();
+        SensorBlock {
+            accel: imu.accel,
+            gyro: imu.gyro,
+            tof_mm,
+            currents,
+        }
+    }
+
+    // ---- telemetry (D15) ---------------------------------------------------
+
+    fn telemetry_active(&self) -> bool {
+        self.telemetry.is_on() && self.role == Role::Peripheral && self.ble.is_connected()
+    }
+
+    fn update_telemetry_schedule(&mut self) {
+        if self.telemetry_active() {
+            if self.timers.get(Timer::Telemetry).is_none() {
+                self.phase = Phase::Imu;
+                let at = self.now + Duration::from_millis(TELEMETRY_PERIOD_MS);
+                self.timers.arm(Timer::Telemetry, at);
+            }
+        } else {
+            if self.timers.get(Timer::Telemetry).is_some() && self.phase == Phase::Currents {
+                // An interval cut short still uses up its index.
+                self.telemetry_index = self.telemetry_index.wrapping_add(1);
+            }
+            self.phase = Phase::Imu;
+            self.timers.clear(Timer::Telemetry);
+        }
+    }
+
+    fn telemetry_tick(&mut self, at: Instant) {
+        if !self.telemetry_active() {
+            self.phase = Phase::Imu;
+            return;
+        }
+        let index = self.telemetry_index;
+        let (packet, next) = match self.phase {
+            Phase::Imu => {
+                let imu = self.read_imu();
+                let tof_mm = self.read_tof();
+                self.phase = Phase::Currents;
+                let pkt = Telemetry::Imu {
+                    index,
+                    accel: imu.accel,
+                    gyro: imu.gyro,
+                    tof_mm,
+                };
+                (pkt, self.after(at, TELEMETRY_GAP_MS))
+            }
+            Phase::Currents => {
+                let currents = self.read_currents();
+                self.phase = Phase::Imu;
+                self.telemetry_index = index.wrapping_add(1);
+                let pkt = Telemetry::Currents { index, currents };
+                (pkt, self.after(at, TELEMETRY_PERIOD_MS - TELEMETRY_GAP_MS))
+            }
+        };
+        bump(&mut self.counters.telemetry_packets);
+        self.emit(Output::BleNotify(Notification::Telemetry(packet)));
+        self.timers.arm(Timer::Telemetry, next);
+    }
+
+    // ---- BLE -------------------------------------------------------------
+
+    fn ignore(&mut self) {
+        bump(&mut self.counters.ble_ignored);
+    }
+
+    fn on_ble(&mut self, event: BleEvent<'_>) {
+        let central = self.role == Role::Central;
+        let connected = self.ble.is_connected();
+        match event {
+            BleEvent::ScanStarted if central && self.ble == BleState::Idle => {
+                self.timers.clear(Timer::RadioRetry);
+                self.set_ble(BleState::Scanning);
+            }
+            BleEvent::AdvertisingStarted if !central && self.ble == BleState::Idle => {
+                self.timers.clear(Timer::RadioRetry);
+                self.set_ble(BleState::Advertising);
+            }
+            BleEvent::RadioStopped if !connected => {
+                self.set_ble(BleState::Idle);
+                let at = self.now + Duration::from_millis(RADIO_RETRY_MS);
+                self.timers.arm(Timer::RadioRetry, at);
+            }
+            BleEvent::Connected if !connected => {
+                self.timers.clear(Timer::RadioRetry);
+                self.mailbox = [0; MAILBOX_LEN];
+                self.set_ble(BleState::Paired);
+                self.update_telemetry_schedule();
+            }
+            BleEvent::Disconnected if connected => {
+                // D21: a lost link stops every motor at once, in either role.
+                for i in 0..4 {
+                    self.timers.clear(Timer::Motor(i));
+                }
+                self.set_motors([Throttle::ZERO; 4]);
+                if !central {
+                    self.telemetry = Switch::Off;
+                }
+                self.sticks = StickReport::default();
+                self.set_ble(BleState::Idle);
+                self.update_telemetry_schedule();
+                self.start_radio();
+            }
+            BleEvent::BondStored(bond) if central && connected => {
+                let mut new = self.stored;
+                new.bond = Some(bond);
+                if self.store(new).is_ok() {
+                    self.active.bond = Some(bond);
+                    if self.ble == BleState::Paired {
+                        self.set_ble(BleState::BondSaved);
+                    }
+                }
+            }
+            BleEvent::EncryptionUp
+                if central && matches!(self.ble, BleState::Paired | BleState::BondSaved) =>
+            {
+                self.set_ble(BleState::Encrypted);
+            }
+            BleEvent::MailboxWrite(bytes) if !central && connected => {
+                match parse_mailbox_write(bytes) {
+                    Ok(mb) => self.mailbox = mb,
+                    Err(_) => self.ignore(),
+                }
+            }
+            BleEvent::CommandWrite(bytes) if !central && connected => {
+                match parse_command_write(bytes) {
+                    Ok(id) => {
+                        bump(&mut self.counters.ble_commands);
+                        let mailbox = self.mailbox;
+                        self.run_and_respond(Link::Ble, id, &mailbox);
+                    }
+                    Err(_) => self.ignore(),
+                }
+            }
+            BleEvent::Controller(report) if central && connected => self.drive(report),
+            _ => self.ignore(),
+        }
+    }
+
+    /// D20: tank drive from the sticks through the stored dead zones.
+    fn drive(&mut self, r: StickReport) {
+        let dz = self.active.dead_zones;
+        self.sticks = StickReport {
+            lx: dead_zone(r.lx, dz.left_x),
+            ly: dead_zone(r.ly, dz.left_y),
+            rx: dead_zone(r.rx, dz.right_x),
+            ry: dead_zone(r.ry, dz.right_y),
+        };
+        let left = stick_throttle(r.ly, dz.left_y);
+        let right = stick_throttle(r.ry, dz.right_y);
+        for i in 0..4 {
+            self.timers.clear(Timer::Motor(i));
+        }
+        bump(&mut self.counters.stick_reports);
+        self.set_motors([left, right, left, right]);
+    }
+}
