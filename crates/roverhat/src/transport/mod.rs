@@ -1,0 +1,107 @@
+//! Byte-stream links to the board's UART: the [`Transport`] trait and its
+//! implementations.
+//!
+//! A transport moves bytes and nothing else; framing, matching responses
+//! and retries live in [`Rover`](crate::Rover). That keeps each transport a
+//! few lines and lets anything that can carry bytes talk to a RoverHat:
+//!
+//! - [`serial`]: a serial port (the Pi's UART, a USB adapter), 115200 8N1;
+//! - [`tcp`]: a TCP connection, such as the simulator's `rover sim --tcp ADDR`;
+//! - [`memory`]: an in-memory pair of ends, for tests and in-process devices.
+//!
+//! # Implementing a transport
+//!
+//! Three methods: write all bytes, read with a deadline, discard unread
+//! input. A read that reaches its deadline with nothing to give returns
+//! `Ok(0)`; a link that has ended returns an error (for example
+//! [`io::ErrorKind::UnexpectedEof`] or [`io::ErrorKind::BrokenPipe`]), never
+//! `Ok(0)`, so the client can tell silence from a lost link.
+//!
+//! ```
+//! use roverhat::transport::{memory, Transport};
+//! use std::time::{Duration, Instant};
+//!
+//! # fn main() -> std::io::Result<()> {
+//! let (mut host, mut device) = memory::pair();
+//! host.write_all(b"ping")?;
+//! let mut buf = [0u8; 8];
+//! let n = device.read(&mut buf, Instant::now() + Duration::from_millis(10))?;
+//! assert_eq!(&buf[..n], b"ping");
+//! // Nothing more: the read gives up at its deadline.
+//! assert_eq!(device.read(&mut buf, Instant::now() + Duration::from_millis(1))?, 0);
+//! # Ok(())
+//! # }
+//! ```
+
+use std::io;
+use std::time::Instant;
+
+pub mod memory;
+pub mod serial;
+pub mod tcp;
+
+pub use memory::MemoryTransport;
+pub use serial::{SerialBuilder, SerialTransport};
+pub use tcp::{TcpBuilder, TcpTransport};
+
+/// A bidirectional byte stream to a RoverHat's UART (or something that
+/// speaks like one).
+pub trait Transport: Send {
+    /// Writes all of `bytes` and flushes them towards the device.
+    ///
+    /// # Errors
+    /// Any I/O error of the link.
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()>;
+
+    /// Reads bytes that have arrived into `buf`, waiting until `deadline`
+    /// for at least one. Returns `Ok(0)` only when the deadline passed with
+    /// nothing to read (or `buf` is empty).
+    ///
+    /// # Errors
+    /// Any I/O error of the link; the end of the stream is an error too
+    /// ([`io::ErrorKind::UnexpectedEof`]).
+    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize>;
+
+    /// Throws away input that has arrived and not been read. Returns how
+    /// many bytes were thrown away, as far as the link can tell.
+    ///
+    /// # Errors
+    /// Any I/O error of the link.
+    fn discard_input(&mut self) -> io::Result<usize>;
+
+    /// A short description for messages, such as `serial /dev/ttyAMA0` or
+    /// `tcp 127.0.0.1:7878`.
+    fn describe(&self) -> String {
+        String::from("byte stream")
+    }
+}
+
+impl<T: Transport + ?Sized> Transport for Box<T> {
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
+        (**self).write_all(bytes)
+    }
+    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
+        (**self).read(buf, deadline)
+    }
+    fn discard_input(&mut self) -> io::Result<usize> {
+        (**self).discard_input()
+    }
+    fn describe(&self) -> String {
+        (**self).describe()
+    }
+}
+
+impl<T: Transport + ?Sized> Transport for &mut T {
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
+        (**self).write_all(bytes)
+    }
+    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
+        (**self).read(buf, deadline)
+    }
+    fn discard_input(&mut self) -> io::Result<usize> {
+        (**self).discard_input()
+    }
+    fn describe(&self) -> String {
+        (**self).describe()
+    }
+}

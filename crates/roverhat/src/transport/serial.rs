@@ -1,0 +1,246 @@
+//! Serial-port transport: the Raspberry Pi's UART or a USB serial adapter.
+//!
+//! The board speaks 115200 baud, 8 data bits, no parity, 1 stop bit, no flow
+//! control; [`SerialTransport::builder`] sets all of that and lets the baud
+//! rate and the read granularity be changed.
+//!
+//! ```no_run
+//! use roverhat::transport::SerialTransport;
+//! use std::time::Duration;
+//!
+//! # fn main() -> Result<(), roverhat::Error> {
+//! let port = SerialTransport::builder("/dev/serial0")
+//!     .baud_rate(115_200)
+//!     .poll_interval(Duration::from_millis(20))
+//!     .open()?;
+//! let mut rover = roverhat::Rover::new(port);
+//! rover.kill()?;
+//! # Ok(())
+//! # }
+//! ```
+//!
+//! Opening a port the user may not use gives [`Error::PermissionDenied`],
+//! whose message says how to join the `dialout` group.
+
+use std::io::{self, Read, Write};
+use std::time::{Duration, Instant};
+
+use serialport::{ClearBuffer, DataBits, FlowControl, Parity, SerialPort, StopBits};
+
+use super::Transport;
+use crate::Error;
+
+/// The board's baud rate.
+pub const DEFAULT_BAUD: u32 = 115_200;
+
+/// Options for a serial port; see [`SerialTransport::builder`].
+#[derive(Debug, Clone)]
+pub struct SerialBuilder {
+    path: String,
+    baud: u32,
+    poll_interval: Duration,
+}
+
+impl SerialBuilder {
+    /// The baud rate (default 115200, the board's only rate).
+    #[must_use]
+    pub fn baud_rate(mut self, baud: u32) -> Self {
+        self.baud = baud;
+        self
+    }
+
+    /// The longest single blocking read (default 50 ms). Reads always end
+    /// at their deadline; this only bounds how long one system call
+    /// blocks.
+    #[must_use]
+    pub fn poll_interval(mut self, interval: Duration) -> Self {
+        self.poll_interval = interval.max(Duration::from_millis(1));
+        self
+    }
+
+    /// Opens the port and sets 8N1, no flow control.
+    ///
+    /// # Errors
+    /// [`Error::PermissionDenied`], [`Error::PortNotFound`],
+    /// [`Error::PortBusy`] or [`Error::Io`].
+    pub fn open(self) -> Result<SerialTransport, Error> {
+        let port = serialport::new(&self.path, self.baud)
+            .data_bits(DataBits::Eight)
+            .parity(Parity::None)
+            .stop_bits(StopBits::One)
+            .flow_control(FlowControl::None)
+            .timeout(self.poll_interval)
+            .open()
+            .map_err(|e| open_error(&self.path, e))?;
+        Ok(SerialTransport {
+            port,
+            name: format!("serial {} @{}", self.path, self.baud),
+            poll_interval: self.poll_interval,
+        })
+    }
+}
+
+fn open_error(path: &str, e: serialport::Error) -> Error {
+    let port = path.to_owned();
+    let busy = e.description.to_ascii_lowercase().contains("busy");
+    match e.kind {
+        serialport::ErrorKind::NoDevice => Error::PortNotFound { port },
+        serialport::ErrorKind::Io(io::ErrorKind::NotFound) => Error::PortNotFound { port },
+        serialport::ErrorKind::Io(io::ErrorKind::PermissionDenied) => Error::PermissionDenied {
+            port,
+            source: io::Error::new(io::ErrorKind::PermissionDenied, e.description),
+        },
+        _ if busy => Error::PortBusy { port },
+        serialport::ErrorKind::Io(kind) => Error::Io {
+            link: port,
+            source: io::Error::new(kind, e.description),
+        },
+        _ => Error::Io {
+            link: port,
+            source: io::Error::other(e.description),
+        },
+    }
+}
+
+/// An open serial port.
+pub struct SerialTransport {
+    port: Box<dyn SerialPort>,
+    name: String,
+    poll_interval: Duration,
+}
+
+impl std::fmt::Debug for SerialTransport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SerialTransport")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SerialTransport {
+    /// Options for the port at `path` (`/dev/serial0`, `/dev/ttyUSB0`, `COM3`).
+    #[must_use]
+    pub fn builder(path: impl Into<String>) -> SerialBuilder {
+        SerialBuilder {
+            path: path.into(),
+            baud: DEFAULT_BAUD,
+            poll_interval: Duration::from_millis(50),
+        }
+    }
+
+    /// Opens `path` at 115200 8N1.
+    ///
+    /// # Errors
+    /// As [`SerialBuilder::open`].
+    pub fn open(path: impl Into<String>) -> Result<SerialTransport, Error> {
+        SerialTransport::builder(path).open()
+    }
+
+    /// Serial ports the system knows about, by name.
+    ///
+    /// # Errors
+    /// The system could not list its ports.
+    pub fn available_ports() -> Result<Vec<String>, Error> {
+        serialport::available_ports()
+            .map(|ports| ports.into_iter().map(|p| p.port_name).collect())
+            .map_err(|e| Error::Io {
+                link: String::from("serial port list"),
+                source: io::Error::other(e.description),
+            })
+    }
+}
+
+fn to_io(e: serialport::Error) -> io::Error {
+    let kind = match e.kind {
+        serialport::ErrorKind::Io(kind) => kind,
+        serialport::ErrorKind::NoDevice => io::ErrorKind::NotConnected,
+        _ => io::ErrorKind::Other,
+    };
+    io::Error::new(kind, e.description)
+}
+
+impl Transport for SerialTransport {
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.port.write_all(bytes)?;
+        self.port.flush()
+    }
+
+    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
+        if buf.is_empty() {
+            return Ok(0);
+        }
+        loop {
+            let wait = deadline.saturating_duration_since(Instant::now());
+            if wait.is_zero() {
+                let ready = self.port.bytes_to_read().map_err(to_io)?;
+                if ready == 0 {
+                    return Ok(0);
+                }
+            }
+            let slice = wait.clamp(Duration::from_millis(1), self.poll_interval);
+            self.port.set_timeout(slice).map_err(to_io)?;
+            match self.port.read(buf) {
+                Ok(0) => {
+                    if Instant::now() >= deadline {
+                        return Ok(0);
+                    }
+                }
+                Ok(n) => return Ok(n),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::TimedOut
+                            | io::ErrorKind::WouldBlock
+                            | io::ErrorKind::Interrupted
+                    ) =>
+                {
+                    if Instant::now() >= deadline {
+                        return Ok(0);
+                    }
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    fn discard_input(&mut self) -> io::Result<usize> {
+        let n = self.port.bytes_to_read().map_err(to_io)?;
+        self.port.clear(ClearBuffer::Input).map_err(to_io)?;
+        Ok(usize::try_from(n).unwrap_or(usize::MAX))
+    }
+
+    fn describe(&self) -> String {
+        self.name.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_port_is_not_found() {
+        let err = SerialTransport::builder("/dev/roverhat-does-not-exist")
+            .open()
+            .unwrap_err();
+        assert!(matches!(err, Error::PortNotFound { .. }), "{err:?}");
+        assert_eq!(err.exit_code(), 3);
+    }
+
+    #[test]
+    fn open_errors_map_to_hints() {
+        let e = open_error(
+            "/dev/ttyAMA0",
+            serialport::Error::new(
+                serialport::ErrorKind::Io(io::ErrorKind::PermissionDenied),
+                "Permission denied",
+            ),
+        );
+        assert!(e.to_string().contains("dialout"));
+        let e = open_error(
+            "/dev/ttyAMA0",
+            serialport::Error::new(serialport::ErrorKind::Unknown, "Device or resource busy"),
+        );
+        assert!(matches!(e, Error::PortBusy { .. }));
+    }
+}
