@@ -75,6 +75,13 @@ impl Default for Timing {
     }
 }
 
+/// Something sent just before the next response.
+#[derive(Debug, Clone)]
+enum Extra {
+    Noise(Vec<u8>),
+    Stale(CommandId),
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct MotorState {
     throttle: i8,
@@ -101,6 +108,7 @@ struct State {
     forced: VecDeque<ResponseCode>,
     silent: bool,
     unplugged: bool,
+    extras: Vec<Extra>,
     // UART side.
     acc: CommandAccumulator,
     uart_out: VecDeque<(Instant, Vec<u8>)>,
@@ -136,6 +144,7 @@ impl State {
             forced: VecDeque::new(),
             silent: false,
             unplugged: false,
+            extras: Vec::new(),
             acc: CommandAccumulator::new(),
             uart_out: VecDeque::new(),
             ble_connected: false,
@@ -329,6 +338,18 @@ impl State {
     }
 
     fn respond_uart(&mut self, now: Instant, id: CommandId, code: ResponseCode) {
+        let at = now + self.delay;
+        for extra in std::mem::take(&mut self.extras) {
+            let bytes = match extra {
+                Extra::Noise(b) => b,
+                Extra::Stale(other) => {
+                    ResponseFrame::new(other, ResponseCode::Success, self.sensors())
+                        .to_bytes()
+                        .to_vec()
+                }
+            };
+            self.uart_out.push_back((at, bytes));
+        }
         let mut bytes = ResponseFrame::new(id, code, self.sensors()).to_bytes();
         match self.fault() {
             None => return,
@@ -339,10 +360,24 @@ impl State {
             }
             Some(false) => {}
         }
-        self.uart_out.push_back((now + self.delay, bytes.to_vec()));
+        self.uart_out.push_back((at, bytes.to_vec()));
     }
 
     fn respond_ble(&mut self, now: Instant, id: CommandId, code: ResponseCode) {
+        let at = now + self.delay;
+        for extra in std::mem::take(&mut self.extras) {
+            let value = match extra {
+                Extra::Noise(b) => b,
+                Extra::Stale(other) => CommandResponse {
+                    command_id: other,
+                    code: ResponseCode::Success,
+                }
+                .to_bytes()
+                .to_vec(),
+            };
+            self.ble_out
+                .push((at, Notification::command_response(&value)));
+        }
         let bytes = CommandResponse {
             command_id: id,
             code,
@@ -355,7 +390,7 @@ impl State {
             Some(false) => bytes.to_vec(),
         };
         self.ble_out
-            .push((now + self.delay, Notification::command_response(&value)));
+            .push((at, Notification::command_response(&value)));
     }
 
     fn next_uart_release(&self) -> Option<Instant> {
@@ -565,6 +600,19 @@ impl FakeDevice {
     /// answer to something else.
     pub fn inject_response(&self, frame: ResponseFrame) {
         self.inject_uart(&frame.to_bytes());
+    }
+
+    /// Sends `bytes` just before the next response (UART: raw bytes on the
+    /// line; BLE: a Command Response notification with this payload), after
+    /// the host has sent its command.
+    pub fn noise_before_next_response(&self, bytes: &[u8]) {
+        self.with(|s| s.extras.push(Extra::Noise(bytes.to_vec())));
+    }
+
+    /// Sends a valid `SUCCESS` response for `other` just before the next
+    /// response, as a late answer to an earlier command would arrive.
+    pub fn stale_response_before_next(&self, other: CommandId) {
+        self.with(|s| s.extras.push(Extra::Stale(other)));
     }
 
     /// Sends a notification to the BLE host now.
