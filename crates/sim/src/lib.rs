@@ -36,5 +36,7 @@
     )
 )]
 
+pub mod link;
+pub mod nvm;
 pub mod physics;
 pub mod rng;

@@ -1,0 +1,195 @@
+//! Byte links between a host program and the twin's UART.
+//!
+//! A [`Link`] is the UART as the device's side sees it: bytes from the host
+//! come out of [`Link::recv`], bytes the device writes go in through
+//! [`Link::send`]. Every call is given the current virtual time (µs) and
+//! none blocks. Transports move the bytes to a real host:
+//!
+//! - [`pty::PtyLink`]: a pseudo-terminal, which host programs open as a
+//!   serial port;
+//! - [`tcp::TcpLink`]: a TCP listener, one client at a time;
+//! - [`mem::MemLink`]: an in-process pipe, for tests and embedding.
+//!
+//! Wrappers take a link and give a link, so they stack in any order
+//! (smoltcp's `phy` wrappers are the model):
+//!
+//! - [`baud::BaudLink`]: paces both directions at a baud rate, in virtual
+//!   time;
+//! - [`fault::FaultLink`]: flips bits, drops bytes and inserts garbage,
+//!   seeded, and counts what it did.
+//!
+//! The usual stack is `BaudLink<FaultLink<transport>>`: faults act on the
+//! wire, and the pacing, nearest the device, decides when each byte lands.
+//!
+//! # Calling rule
+//!
+//! A serve loop calls, at virtual time `now`: [`Link::recv`] to collect what
+//! the device should see now, [`Link::send`] with what the device wrote,
+//! then [`Link::poll`] so queued output makes progress. It must call again
+//! no later than [`Link::next_deadline`], and may sleep until then (or until
+//! [`Link::wait_readable`] returns) when nothing else is due.
+
+use std::io;
+use std::time::Duration;
+
+pub mod baud;
+pub mod fault;
+pub mod mem;
+pub mod pty;
+pub mod tcp;
+
+/// Most bytes a transport holds for a host that is not reading; past this
+/// the oldest are dropped (a UART with nobody listening loses them too).
+pub const MAX_PENDING_OUTPUT: usize = 64 * 1024;
+
+/// The device's end of a byte stream to a host.
+pub trait Link {
+    /// Appends to `out` the bytes from the host that the device receives by
+    /// virtual time `now_us`.
+    ///
+    /// # Errors
+    /// A transport failure that ends the link (a host that goes away is not
+    /// an error: the link just waits for the next).
+    fn recv(&mut self, now_us: u64, out: &mut Vec<u8>) -> io::Result<()>;
+
+    /// Hands over bytes the device wrote at virtual time `now_us`.
+    ///
+    /// # Errors
+    /// As for [`Link::recv`].
+    fn send(&mut self, now_us: u64, data: &[u8]) -> io::Result<()>;
+
+    /// Moves queued bytes along: releases paced output that is due, retries
+    /// writes a busy host refused.
+    ///
+    /// # Errors
+    /// As for [`Link::recv`].
+    fn poll(&mut self, now_us: u64) -> io::Result<()> {
+        let _ = now_us;
+        Ok(())
+    }
+
+    /// The earliest virtual time at which [`Link::recv`] or [`Link::poll`]
+    /// has something to do that waits only on time, if any.
+    fn next_deadline(&self) -> Option<u64> {
+        None
+    }
+
+    /// Sleeps until the host may have sent something, or `timeout` passes.
+    /// The default just sleeps for `timeout`.
+    ///
+    /// # Errors
+    /// A failure of the underlying wait.
+    fn wait_readable(&self, timeout: Duration) -> io::Result<()> {
+        std::thread::sleep(timeout);
+        Ok(())
+    }
+
+    /// Whether a host is attached (always `true` for a pseudo-terminal).
+    fn is_connected(&self) -> bool {
+        true
+    }
+}
+
+impl<T: Link + ?Sized> Link for &mut T {
+    fn recv(&mut self, now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
+        T::recv(self, now_us, out)
+    }
+    fn send(&mut self, now_us: u64, data: &[u8]) -> io::Result<()> {
+        T::send(self, now_us, data)
+    }
+    fn poll(&mut self, now_us: u64) -> io::Result<()> {
+        T::poll(self, now_us)
+    }
+    fn next_deadline(&self) -> Option<u64> {
+        T::next_deadline(self)
+    }
+    fn wait_readable(&self, timeout: Duration) -> io::Result<()> {
+        T::wait_readable(self, timeout)
+    }
+    fn is_connected(&self) -> bool {
+        T::is_connected(self)
+    }
+}
+
+impl<T: Link + ?Sized> Link for Box<T> {
+    fn recv(&mut self, now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
+        T::recv(self, now_us, out)
+    }
+    fn send(&mut self, now_us: u64, data: &[u8]) -> io::Result<()> {
+        T::send(self, now_us, data)
+    }
+    fn poll(&mut self, now_us: u64) -> io::Result<()> {
+        T::poll(self, now_us)
+    }
+    fn next_deadline(&self) -> Option<u64> {
+        T::next_deadline(self)
+    }
+    fn wait_readable(&self, timeout: Duration) -> io::Result<()> {
+        T::wait_readable(self, timeout)
+    }
+    fn is_connected(&self) -> bool {
+        T::is_connected(self)
+    }
+}
+
+/// Output waiting for a host that is slow to read: a bounded FIFO that
+/// drops its oldest bytes when full.
+#[derive(Debug, Default)]
+pub(crate) struct Pending {
+    bytes: std::collections::VecDeque<u8>,
+    dropped: u64,
+}
+
+impl Pending {
+    pub(crate) fn push(&mut self, data: &[u8]) {
+        self.bytes.extend(data);
+        let over = self.bytes.len().saturating_sub(MAX_PENDING_OUTPUT);
+        if over > 0 {
+            self.bytes.drain(..over);
+            self.dropped += over as u64;
+        }
+    }
+
+    pub(crate) fn clear(&mut self) {
+        self.bytes.clear();
+    }
+
+    pub(crate) fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Writes as much as `w` takes without blocking.
+    pub(crate) fn flush_to(&mut self, w: &mut impl io::Write) -> io::Result<()> {
+        while !self.bytes.is_empty() {
+            let (front, _) = self.bytes.as_slices();
+            match w.write(front) {
+                Ok(0) => break,
+                Ok(n) => {
+                    self.bytes.drain(..n);
+                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pending_is_bounded() {
+        let mut p = Pending::default();
+        p.push(&vec![1; MAX_PENDING_OUTPUT]);
+        p.push(&[2, 3]);
+        assert_eq!(p.dropped(), 2);
+        let mut out = Vec::new();
+        p.flush_to(&mut out).unwrap();
+        assert_eq!(out.len(), MAX_PENDING_OUTPUT);
+        assert_eq!(&out[out.len() - 2..], &[2, 3]);
+        assert!(p.bytes.is_empty());
+    }
+}
