@@ -41,7 +41,8 @@
 //!   [`BleEvent::BondStored`] stores the bond in NVM and gives `BondSaved`
 //!   (RGB4 cyan); [`BleEvent::EncryptionUp`] then gives `Encrypted` (RGB4
 //!   blue). Reconnecting to an already bonded controller goes from `Paired`
-//!   straight to `Encrypted`. The Peripheral role has no bond states: there
+//!   straight to `Encrypted`. If the bond cannot be written to NVM the state
+//!   stays `Paired` (counted in `nvm_failures`). The Peripheral role has no bond states: there
 //!   these two events are ignored.
 //! - [`BleEvent::Disconnected`] stops every motor (D21), disables telemetry in
 //!   the Peripheral role (guide), returns to `Idle` and starts the radio

@@ -75,6 +75,23 @@
 //! - BLE roles and LEDs (D19, see [`io`] for the event model) and driving
 //!   from a game controller (D20).
 //!
+//! # Choices the guide leaves open
+//!
+//! - Commands: an unknown id answers `INV_CMD` even during the reset window;
+//!   a known command other than Kill and NOP answers `BUSY` there without
+//!   its parameters being looked at (D5, D10). The response to Control
+//!   Telemetry "on" already carries sensor data (sampled as it is built,
+//!   D14).
+//! - Telemetry notifications start one period (1000 ms) after they become
+//!   due (telemetry enabled while a Peripheral-role host is connected), id 1
+//!   then id 2 100 ms later (D15). An interval cut short by disabling or a
+//!   link loss still uses up its packet index.
+//! - Stick reports are not commands: they drive the motors during the reset
+//!   window too, and replace pending finite timeouts like any throttle (D8,
+//!   D24).
+//! - Settings: dead zones and the bond apply at once; MODI and CSA gains
+//!   apply at the power-on reset that follows their command (D10, D12).
+//!
 //! # Timers
 //!
 //! Every deadline (motor timeouts, inter-byte timeout, reset, telemetry,

@@ -481,3 +481,48 @@ fn d24_uart_overrides_sticks_until_the_next_report() {
     b.run_for_ms(100);
     assert_eq!(b.motors(), [10; 4]);
 }
+
+#[test]
+fn bond_write_failure_stays_paired() {
+    let mut b = central_linked();
+    b.dev.board_mut().nvm.fault = common::NvmFault::WriteError;
+    b.ble(BleEvent::BondStored(BOND));
+    assert_eq!(b.dev.ble_state(), BleState::Paired);
+    assert_eq!(b.snap().settings.bond, None);
+    assert_eq!(b.snap().counters.nvm_failures, 1);
+    b.ble(BleEvent::EncryptionUp);
+    assert_eq!(b.dev.ble_state(), BleState::Encrypted);
+}
+
+#[test]
+fn a_full_queue_still_delivers_the_latest_motor_and_led_state() {
+    // A caller that never drains: the ring fills up, but the last motor and
+    // LED states come out once it does drain.
+    let mut b = Bench::new();
+    let now = b.now;
+    for i in 0..40 {
+        b.dev.handle(now, Input::Ble(BleEvent::ScanStarted));
+        b.dev.handle(now, Input::Ble(BleEvent::Connected));
+        b.dev.handle(now, Input::Ble(sticks(i * 500, 0)));
+        b.dev.handle(now, Input::Ble(BleEvent::Disconnected));
+    }
+    b.dev.handle(now, Input::Ble(BleEvent::ScanStarted));
+    b.dev.handle(now, Input::Ble(BleEvent::Connected));
+    b.dev.handle(now, Input::Ble(sticks(32767, -32767)));
+    let mut outs = Vec::new();
+    while let Some(o) = b.dev.poll_output() {
+        outs.push(o);
+    }
+    assert!(b.dev.counters().outputs_dropped > 0);
+    let last_motors = outs.iter().rev().find_map(|o| match o {
+        Output::Motors(m) => Some(*m),
+        _ => None,
+    });
+    let last_leds = outs.iter().rev().find_map(|o| match o {
+        Output::Leds(l) => Some(*l),
+        _ => None,
+    });
+    assert_eq!(last_motors, Some(b.dev.motors()));
+    assert_eq!(b.motors(), [100, -100, 100, -100]);
+    assert_eq!(last_leds, Some(Leds([Blue, Blue, Blue, Off])));
+}
