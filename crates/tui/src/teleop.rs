@@ -691,11 +691,18 @@ impl Teleop {
             return None;
         }
         self.expire(now);
-        let due = self.next_refresh.is_none_or(|t| now >= t);
-        if due {
-            let wanted = self.throttles(now);
-            let cmd = self.emit(now, wanted);
-            return Some(cmd);
+        match self.next_refresh {
+            Some(due) if now < due => {}
+            due => {
+                let wanted = self.throttles(now);
+                let cmd = self.emit(now, wanted);
+                // Keep the cadence when the caller is a little late; after
+                // a stall, start it again from now.
+                if let Some(due) = due.filter(|d| now < *d + self.config.tick) {
+                    self.next_refresh = Some(due + self.config.tick);
+                }
+                return Some(cmd);
+            }
         }
         self.refresh_if_changed(now)
     }
@@ -1194,6 +1201,21 @@ mod tests {
             }
         }
         assert_eq!(at, (0..=1000).step_by(100).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn slightly_late_ticks_keep_the_cadence() {
+        let mut tp = Teleop::default();
+        let mut at = Vec::new();
+        // The caller wakes 4 ms late every time.
+        let mut now = 0;
+        while now < 1000 {
+            if tp.tick(ms(now)).is_some() {
+                at.push(now);
+            }
+            now = tp.next_wakeup().unwrap().as_millis() as u64 + 4;
+        }
+        assert_eq!(at, vec![0, 104, 204, 304, 404, 504, 604, 704, 804, 904]);
     }
 
     #[test]
