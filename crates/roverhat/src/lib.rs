@@ -22,7 +22,7 @@
 //! or as a [`telemetry`] stream. [`DeadMan`] keeps motors running only while
 //! the host keeps refreshing them.
 //!
-//! The [`testing`] module (tests, or the cargo feature `testing`) has a fake
+//! The `testing` module (in tests, or with the cargo feature `testing`) has a fake
 //! board that answers like the real one, so the examples here run:
 //!
 //! ```

@@ -126,7 +126,6 @@ fn unpaired_packets_are_counted_and_skipped() {
     let r = stream.next().unwrap().unwrap();
     assert!(matches!(r.source, Source::Ble { index: 0 }));
     assert!(stream.unpaired() >= 1);
-    drop(stream);
     assert!(rover.stats().telemetry_unpaired >= 1);
     assert_eq!(rover.stats().crc_drops, 1);
 }

@@ -468,3 +468,15 @@ fn nothing_out_of_range_leaves_the_host() {
     assert!(device.received().is_empty());
     rover.nop().unwrap();
 }
+
+#[test]
+fn rover_and_errors_can_move_between_threads() {
+    fn send<T: Send>() {}
+    fn send_sync<T: Send + Sync + std::error::Error + 'static>() {}
+    send::<Rover>();
+    send_sync::<Error>();
+    let (device, mut rover) = uart();
+    let handle = std::thread::spawn(move || rover.nop().map(|r| r.command));
+    assert_eq!(handle.join().unwrap().unwrap(), CommandId::Nop);
+    assert_eq!(device.received_ids(), [CommandId::Nop]);
+}
