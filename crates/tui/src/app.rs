@@ -422,6 +422,86 @@ mod tests {
         assert!(app.handle_event(ms(100), Event::Tick).is_empty());
     }
 
+    /// Random key storms (xorshift, fixed seeds) against the dead-man rules.
+    #[test]
+    fn random_input_keeps_the_dead_man_rules() {
+        let keys = [
+            Key::char('w'),
+            Key::char('s'),
+            Key::new(KeyCode::Up),
+            Key::new(KeyCode::Down),
+            Key::char('a'),
+            Key::char('d'),
+            Key::new(KeyCode::Left),
+            Key::new(KeyCode::Right),
+            Key::char('m'),
+            Key::char('+'),
+            Key::char('-'),
+            Key::char('7'),
+            Key::char(' '),
+            Key::char('t'),
+            Key::char('x'),
+            Key::char('w').with_kind(KeyKind::Release),
+        ];
+        for seed in 1..=20u64 {
+            let mut rng = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+            let mut next = move || {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                rng
+            };
+            let mut app = App::new().with_teleop(Teleop::default());
+            let mut last_drive: Option<u64> = None;
+            let mut last_input: u64 = 0;
+            for now in (0..10_000u64).step_by(10) {
+                let mut actions = app.handle_event(ms(now), Event::Tick);
+                if next() % 4 == 0 {
+                    let k = keys[(next() % keys.len() as u64) as usize];
+                    if k.kind == KeyKind::Press
+                        && !matches!(
+                            k.code,
+                            KeyCode::Char('m' | ' ' | 't' | 'x' | '+' | '-' | '7')
+                        )
+                    {
+                        last_input = now;
+                    }
+                    actions.extend(key(&mut app, now, k));
+                }
+                for a in actions {
+                    match a {
+                        Action::Send(Command::SetAllFinite(m)) => {
+                            if let Some(prev) = last_drive {
+                                assert!(
+                                    now - prev <= 100,
+                                    "seed {seed}: gap {} ms at {now}",
+                                    now - prev
+                                );
+                            }
+                            last_drive = Some(now);
+                            for x in m {
+                                assert_eq!(x.timeout.to_wire(), 250);
+                                assert!((-100..=100).contains(&x.throttle.get()));
+                                if x.throttle.get() != 0 {
+                                    assert!(
+                                        now - last_input < 600,
+                                        "seed {seed}: driving {} ms after the last key",
+                                        now - last_input
+                                    );
+                                }
+                            }
+                        }
+                        Action::Send(Command::KillAll | Command::ControlTelemetry(_)) => {}
+                        other => panic!("seed {seed}: unexpected {other:?}"),
+                    }
+                }
+            }
+            assert!(last_drive.is_some());
+            let end = key(&mut app, 10_000, Key::new(KeyCode::Esc));
+            assert_eq!(end, vec![Action::Send(Command::KillAll), Action::Quit]);
+        }
+    }
+
     #[test]
     fn samples_scroll_with_time() {
         let mut app = App::new();

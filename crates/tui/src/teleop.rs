@@ -631,11 +631,11 @@ impl Teleop {
             KeyKind::Press | KeyKind::Repeat => match live {
                 Some(h) => Some(Hold {
                     sign,
-                    until: h.until.max(now + self.config.repeat_hold),
+                    until: h.until.max(now.saturating_add(self.config.repeat_hold)),
                 }),
                 None => Some(Hold {
                     sign,
-                    until: now + self.config.first_hold,
+                    until: now.saturating_add(self.config.first_hold),
                 }),
             },
         };
@@ -655,7 +655,7 @@ impl Teleop {
 
     fn emit(&mut self, now: Duration, throttles: [Throttle; 4]) -> Command {
         self.sent = throttles;
-        self.next_refresh = Some(now + self.config.tick);
+        self.next_refresh = Some(now.saturating_add(self.config.tick));
         self.drive_command(throttles)
     }
 
@@ -698,8 +698,8 @@ impl Teleop {
                 let cmd = self.emit(now, wanted);
                 // Keep the cadence when the caller is a little late; after
                 // a stall, start it again from now.
-                if let Some(due) = due.filter(|d| now < *d + self.config.tick) {
-                    self.next_refresh = Some(due + self.config.tick);
+                if let Some(due) = due.filter(|d| now < d.saturating_add(self.config.tick)) {
+                    self.next_refresh = Some(due.saturating_add(self.config.tick));
                 }
                 return Some(cmd);
             }
@@ -1296,6 +1296,19 @@ mod tests {
             None
         );
         assert_eq!(tp.throttles(ms(130)), [Throttle::ZERO; 4]);
+    }
+
+    #[test]
+    fn times_near_the_end_of_duration_do_not_overflow() {
+        let mut tp = Teleop::default();
+        let end = Duration::MAX;
+        let _ = tp.tick(end);
+        let _ = tp.handle_key(end, &Key::char('w'));
+        let _ = tp.handle_key(end, &Key::char('w'));
+        let _ = tp.tick(end);
+        // Time going backwards is tolerated too.
+        let _ = tp.tick(Duration::ZERO);
+        let _ = tp.handle_key(Duration::ZERO, &Key::new(KeyCode::Up));
     }
 
     #[test]
