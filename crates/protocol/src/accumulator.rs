@@ -193,8 +193,12 @@ impl<const N: usize> Accumulator<N> {
     /// Discards a partial frame whose last byte is at least
     /// [`INTER_BYTE_TIMEOUT_US`] older than `now_us`.
     pub fn poll_timeout(&mut self, now_us: u64) -> Option<DropReason> {
-        match self.deadline_us() {
-            Some(deadline) if now_us >= deadline => {
+        // Compare elapsed time rather than against `deadline_us`, which
+        // saturates: near the end of the clock's range a saturated deadline
+        // would expire a partial frame no time after its last byte.
+        let last = self.last_byte_us.filter(|_| self.len > 0);
+        match last {
+            Some(last) if now_us.saturating_sub(last) >= INTER_BYTE_TIMEOUT_US => {
                 self.len = 0;
                 self.stats.timeouts += 1;
                 Some(DropReason::Timeout)
@@ -502,6 +506,15 @@ mod tests {
                 assert_eq!(out, Feed::Consumed);
             }
         }
+    }
+
+    #[test]
+    fn no_timeout_at_the_end_of_the_clock_range() {
+        let f = cmd(Command::KillAll);
+        let mut acc = CommandAccumulator::new();
+        assert_eq!(acc.feed_at(u64::MAX - 5, &f[..10]), Feed::Consumed);
+        assert_eq!(acc.poll_timeout(u64::MAX), None);
+        assert!(matches!(acc.feed_at(u64::MAX, &f[10..]), Feed::Frame { .. }));
     }
 
     #[test]
