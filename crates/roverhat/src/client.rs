@@ -43,6 +43,17 @@
 //! [`LinkStats::resets_seen`](crate::LinkStats::resets_seen), and, if
 //! telemetry was on, turns it back on (a reset disables it, D12).
 //!
+//! Over BLE a reset also ends the link (the board reboots); the next
+//! command reports [`Error::LinkLost`] and the host reconnects.
+//!
+//! # Timing
+//!
+//! Deadlines are `std::time::Instant`s on the host's clock, and waits are
+//! real sleeps. A link to an in-process device should run that device in
+//! step with the wall clock: its `read` advances the device to the
+//! deadline (or its next wake-up) and returns `Ok(0)` only once the
+//! deadline has passed.
+//!
 //! ```
 //! use roverhat::{Rover, Motor, Throttle};
 //! use roverhat::testing::FakeDevice;

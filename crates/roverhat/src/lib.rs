@@ -55,6 +55,12 @@
 //! `Rover::open_serial("/dev/serial0")?` or
 //! `Rover::connect_tcp("127.0.0.1:7878")?`.
 //!
+//! Any other link plugs in the same way: implement [`Transport`] (write
+//! all, read with a deadline, discard input) for a byte stream, or
+//! [`BleLink`] (write mailbox, write command, receive notifications, link
+//! state) for a GATT link, and hand it to [`Rover::new`] or
+//! [`Rover::over_ble`].
+//!
 //! Decision ids such as "D10" refer to `decisions.md`, the project's record
 //! of what the vendor's guide leaves open.
 #![forbid(unsafe_code)]
