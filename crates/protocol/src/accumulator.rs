@@ -514,7 +514,10 @@ mod tests {
         let mut acc = CommandAccumulator::new();
         assert_eq!(acc.feed_at(u64::MAX - 5, &f[..10]), Feed::Consumed);
         assert_eq!(acc.poll_timeout(u64::MAX), None);
-        assert!(matches!(acc.feed_at(u64::MAX, &f[10..]), Feed::Frame { .. }));
+        assert!(matches!(
+            acc.feed_at(u64::MAX, &f[10..]),
+            Feed::Frame { .. }
+        ));
     }
 
     #[test]
