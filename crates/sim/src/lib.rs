@@ -36,7 +36,11 @@
     )
 )]
 
+pub mod cli;
+pub mod clock;
 pub mod link;
 pub mod nvm;
 pub mod physics;
 pub mod rng;
+pub mod signal;
+pub mod trace;

@@ -96,14 +96,20 @@ impl Wire {
     }
 }
 
-/// A link whose two directions run at a baud rate.
+/// A link whose two directions run at a baud rate, or (built with
+/// [`BaudLink::unpaced`]) pass bytes at once.
 #[derive(Debug)]
 pub struct BaudLink<L> {
     inner: L,
+    wires: Option<Wires>,
+    scratch: Vec<u8>,
+}
+
+#[derive(Debug)]
+struct Wires {
     baud: u32,
     to_device: Wire,
     to_host: Wire,
-    scratch: Vec<u8>,
 }
 
 impl<L: Link> BaudLink<L> {
@@ -120,23 +126,48 @@ impl<L: Link> BaudLink<L> {
         }
         Ok(BaudLink {
             inner,
-            baud,
-            to_device: Wire::new(baud),
-            to_host: Wire::new(baud),
+            wires: Some(Wires {
+                baud,
+                to_device: Wire::new(baud),
+                to_host: Wire::new(baud),
+            }),
             scratch: Vec::new(),
         })
     }
 
-    /// The baud rate.
+    /// `inner` without pacing: bytes pass the moment they are sent.
     #[must_use]
-    pub fn baud(&self) -> u32 {
-        self.baud
+    pub fn unpaced(inner: L) -> BaudLink<L> {
+        BaudLink {
+            inner,
+            wires: None,
+            scratch: Vec::new(),
+        }
     }
 
-    /// Time one byte occupies the wire.
+    /// Paces `inner` at `baud`, or not at all for `None`.
+    ///
+    /// # Errors
+    /// As [`BaudLink::new`].
+    pub fn with_baud(inner: L, baud: Option<u32>) -> io::Result<BaudLink<L>> {
+        match baud {
+            Some(b) => BaudLink::new(inner, b),
+            None => Ok(BaudLink::unpaced(inner)),
+        }
+    }
+
+    /// The baud rate, if paced.
+    #[must_use]
+    pub fn baud(&self) -> Option<u32> {
+        self.wires.as_ref().map(|w| w.baud)
+    }
+
+    /// Time one byte occupies the wire (zero when unpaced).
     #[must_use]
     pub fn byte_time(&self) -> Duration {
-        Duration::from_nanos(BITS_PER_BYTE * 1_000_000_000 / u64::from(self.baud))
+        self.baud().map_or(Duration::ZERO, |b| {
+            Duration::from_nanos(BITS_PER_BYTE * 1_000_000_000 / u64::from(b))
+        })
     }
 
     /// The wrapped link.
@@ -158,44 +189,51 @@ impl<L: Link> BaudLink<L> {
 
 impl<L: Link> Link for BaudLink<L> {
     fn recv(&mut self, now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
+        let Some(w) = self.wires.as_mut() else {
+            return self.inner.recv(now_us, out);
+        };
         self.scratch.clear();
         self.inner.recv(now_us, &mut self.scratch)?;
         for &b in &self.scratch {
-            self.to_device.push(now_us, b);
+            w.to_device.push(now_us, b);
         }
-        while let Some(b) = self.to_device.pop_due(now_us) {
+        while let Some(b) = w.to_device.pop_due(now_us) {
             out.push(b);
         }
         Ok(())
     }
 
     fn send(&mut self, now_us: u64, data: &[u8]) -> io::Result<()> {
+        let Some(w) = self.wires.as_mut() else {
+            return self.inner.send(now_us, data);
+        };
         for &b in data {
-            self.to_host.push(now_us, b);
+            w.to_host.push(now_us, b);
         }
         self.poll(now_us)
     }
 
     fn poll(&mut self, now_us: u64) -> io::Result<()> {
-        self.scratch.clear();
-        while let Some(b) = self.to_host.pop_due(now_us) {
-            self.scratch.push(b);
-        }
-        if !self.scratch.is_empty() {
-            self.inner.send(now_us, &self.scratch)?;
+        if let Some(w) = self.wires.as_mut() {
+            self.scratch.clear();
+            while let Some(b) = w.to_host.pop_due(now_us) {
+                self.scratch.push(b);
+            }
+            if !self.scratch.is_empty() {
+                self.inner.send(now_us, &self.scratch)?;
+            }
         }
         self.inner.poll(now_us)
     }
 
     fn next_deadline(&self) -> Option<u64> {
-        [
-            self.to_device.next_due(),
-            self.to_host.next_due(),
-            self.inner.next_deadline(),
-        ]
-        .into_iter()
-        .flatten()
-        .min()
+        let (a, b) = self.wires.as_ref().map_or((None, None), |w| {
+            (w.to_device.next_due(), w.to_host.next_due())
+        });
+        [a, b, self.inner.next_deadline()]
+            .into_iter()
+            .flatten()
+            .min()
     }
 
     fn wait_readable(&self, timeout: Duration) -> io::Result<()> {
@@ -279,6 +317,21 @@ mod tests {
             last = w.push(0, 0);
         }
         assert_eq!(last, 10_000_000);
+    }
+
+    #[test]
+    fn unpaced_passes_at_once() {
+        let (dev, host) = mem::pair();
+        let mut link = BaudLink::with_baud(dev, None).unwrap();
+        assert_eq!(link.baud(), None);
+        assert_eq!(link.byte_time(), Duration::ZERO);
+        host.write(&[1, 2, 3]);
+        let mut got = Vec::new();
+        link.recv(0, &mut got).unwrap();
+        assert_eq!(got, [1, 2, 3]);
+        link.send(0, &[4]).unwrap();
+        assert_eq!(host.read_all(), [4]);
+        assert_eq!(link.next_deadline(), None);
     }
 
     #[test]

@@ -38,6 +38,25 @@ pub mod mem;
 pub mod pty;
 pub mod tcp;
 
+/// The standard stack over a transport: faults on the wire, then baud
+/// pacing nearest the device. With no `--fault` and no `--baud` both layers
+/// pass bytes straight through.
+pub type UartLink<L> = baud::BaudLink<fault::FaultLink<L>>;
+
+/// Builds the standard stack over `transport`.
+///
+/// # Errors
+/// [`io::ErrorKind::InvalidInput`] for a baud rate of 0.
+pub fn uart_stack<L: Link>(
+    transport: L,
+    baud: Option<u32>,
+    faults: Option<fault::FaultSpec>,
+    seed: u64,
+) -> io::Result<UartLink<L>> {
+    let faulty = fault::FaultLink::new(transport, faults.unwrap_or_default(), seed);
+    baud::BaudLink::with_baud(faulty, baud)
+}
+
 /// Most bytes a transport holds for a host that is not reading; past this
 /// the oldest are dropped (a UART with nobody listening loses them too).
 pub const MAX_PENDING_OUTPUT: usize = 64 * 1024;
@@ -179,6 +198,32 @@ impl Pending {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn standard_stack_paces_and_faults() {
+        let (dev, host) = mem::pair();
+        let spec: fault::FaultSpec = "drop-rate=1,direction=to-host".parse().unwrap();
+        let mut link = uart_stack(dev, Some(115_200), Some(spec), 0).unwrap();
+        host.write(&[0x5A; 27]);
+        let mut got = Vec::new();
+        link.recv(0, &mut got).unwrap();
+        assert!(got.is_empty());
+        link.recv(2344, &mut got).unwrap();
+        assert_eq!(got, [0x5A; 27]);
+        // Everything to the host is dropped, after its wire time.
+        link.send(3000, &[1; 39]).unwrap();
+        link.poll(10_000).unwrap();
+        assert!(host.read_all().is_empty());
+        assert_eq!(link.inner().stats_to_host().dropped, 39);
+        assert_eq!(link.inner_mut().take_events().len(), 39);
+
+        // No options: a plain pass-through.
+        let (dev, host) = mem::pair();
+        let mut link = uart_stack(dev, None, None, 0).unwrap();
+        link.send(0, &[7, 8]).unwrap();
+        assert_eq!(host.read_all(), [7, 8]);
+        assert!(link.is_connected());
+    }
 
     #[test]
     fn pending_is_bounded() {
