@@ -19,9 +19,10 @@ use roverhat_protocol::crc::xor8;
 use roverhat_protocol::frame::{
     CommandFrame, ResponseFrame, COMMAND_FRAME_LEN, PREAMBLE, RESPONSE_FRAME_LEN,
 };
-use roverhat_protocol::{units, CommandId, Error, ResponseCode};
+use roverhat_protocol::{CommandId, Error, ResponseCode};
 use serde_json::{json, Map, Value};
 
+use crate::output::{f32_value, line, sensor_json, sensor_lines};
 use crate::vocab::{CommandWords, GRAMMAR};
 use crate::{hex, Report};
 
@@ -154,8 +155,6 @@ impl Decoded {
     }
 }
 
-const LABEL_WIDTH: usize = 24;
-
 fn decode_bytes(bytes: &[u8]) -> Decoded {
     let mut base = Map::new();
     base.insert("length".into(), bytes.len().into());
@@ -217,10 +216,6 @@ fn decode_bytes(bytes: &[u8]) -> Decoded {
             Err(e) => Decoded::failed(e.to_string(), base),
         }
     }
-}
-
-fn line(out: &mut String, label: &str, text: &str) {
-    out.push_str(&format!("  {label:<LABEL_WIDTH$}{text}\n"));
 }
 
 fn command_report(frame: &CommandFrame, header: String, mut json: Map<String, Value>) -> Decoded {
@@ -480,19 +475,6 @@ fn seconds(ms: i32) -> String {
     format!(" ({s} s)")
 }
 
-/// An `f32` as a JSON number with the same shortest decimal form Rust
-/// prints, so 0.825 stays 0.825; `null` for NaN and infinities.
-fn f32_value(v: f32) -> Value {
-    decimal_value(&format!("{v}"))
-}
-
-fn decimal_value(text: &str) -> Value {
-    text.parse::<f64>()
-        .ok()
-        .and_then(serde_json::Number::from_f64)
-        .map_or(Value::Null, Value::Number)
-}
-
 fn response_report(
     frame: &ResponseFrame,
     bytes: &[u8],
@@ -510,40 +492,8 @@ fn response_report(
     json.insert("response".into(), code.name().into());
 
     let s = &frame.sensors;
-    let mut sensors = Map::new();
-    for (axis, raw) in ["X", "Y", "Z"].iter().zip(s.accel) {
-        let mg = format!("{:.3}", units::accel_mg(raw));
-        line(
-            &mut text,
-            &format!("accel {axis}"),
-            &format!("{mg} mg (raw {raw})"),
-        );
-        let k = axis.to_ascii_lowercase();
-        sensors.insert(format!("accel_{k}_raw"), raw.into());
-        sensors.insert(format!("accel_{k}_mg"), decimal_value(&mg));
-    }
-    for (axis, raw) in ["X", "Y", "Z"].iter().zip(s.gyro) {
-        let mdps = format!("{:.1}", units::gyro_mdps(raw));
-        line(
-            &mut text,
-            &format!("gyro {axis}"),
-            &format!("{mdps} mdps (raw {raw})"),
-        );
-        let k = axis.to_ascii_lowercase();
-        sensors.insert(format!("gyro_{k}_raw"), raw.into());
-        sensors.insert(format!("gyro_{k}_mdps"), decimal_value(&mdps));
-    }
-    line(&mut text, "TOF distance", &format!("{} mm", s.tof_mm));
-    sensors.insert("tof_mm".into(), s.tof_mm.into());
-    for (m, current) in Motor::ALL.iter().zip(s.currents) {
-        let n = m.number();
-        line(
-            &mut text,
-            &format!("motor {n} current"),
-            &format!("{current} A"),
-        );
-        sensors.insert(format!("motor{n}_current_a"), f32_value(current));
-    }
+    text.push_str(&sensor_lines(s));
+    let sensors = sensor_json(s);
     let all_zero = bytes.get(8..38).is_some_and(|b| b.iter().all(|&x| x == 0));
     if all_zero {
         line(&mut text, "sensors", "all zero (telemetry off, D14)");
@@ -573,6 +523,7 @@ fn code_text(code: ResponseCode) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::output::decimal_value;
     use roverhat_protocol::command::Command;
 
     /// A small deterministic generator for mailboxes.

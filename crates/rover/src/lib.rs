@@ -6,39 +6,80 @@
 //! - [`vocab`]: the command vocabulary (`throttle 1=50 2=-100`, `kill`,
 //!   `raw 0x0042 ...`) shared by every subcommand that sends a command;
 //! - [`hex`]: reading and printing bytes in hex;
-//! - [`frame`]: `rover frame encode|decode`, the offline frame tool.
+//! - [`frame`]: `rover frame encode|decode`, the offline frame tool;
+//! - [`link`]: the global flags that choose the link (`--port`, `--tcp`,
+//!   `--ble`, `--timeout`);
+//! - [`device`]: the device commands (`rover throttle 1=50`, `rover kill`,
+//!   ... and `rover send COMMAND`);
+//! - [`watch`], [`ping`], [`ports`]: live telemetry, link latency, the
+//!   serial ports found;
+//! - [`output`]: how sensor values are printed, in text and JSON.
 //!
-//! [`run`] parses a command line and returns a [`Report`]: what to print on
-//! stdout and stderr and the exit status. Exit statuses are a contract that
-//! scripts rely on ([`Exit`]): 0 success, 1 a frame or reply that is invalid,
-//! 2 a usage error (bad arguments), with nothing on stdout.
+//! [`run`] parses a command line and returns a [`Report`]: what was printed
+//! on stdout and stderr and the exit status. [`run_on`] does the same but
+//! writes to a [`Console`] as it goes, which is what the binary and the
+//! streaming subcommands use.
+//!
+//! # Exit status
+//!
+//! Exit statuses are a contract that scripts rely on ([`Exit`]):
+//!
+//! | status | meaning |
+//! |---|---|
+//! | 0 | success |
+//! | 1 | the device answered an error code (`INV_PARAM`, `INV_CMD`, `BUSY`, `FAILURE`), or `frame decode` was given an invalid frame |
+//! | 2 | usage error: bad arguments, a value out of range, no link or two links given; nothing was sent and nothing is on stdout |
+//! | 3 | transport error: no response, port missing or in use, permission denied, connection refused, link lost |
+//!
+//! Every error message on stderr says what to try next.
 //!
 //! ```
 //! let r = rover_cli::run(["rover", "frame", "encode", "kill"]);
 //! assert_eq!(r.exit, rover_cli::Exit::Success);
 //! assert!(r.stdout.starts_with("0xEF 0xBE 0xAD 0xDE 0x07 0x00"));
+//!
+//! // A throttle out of range never needs a link: it is refused first.
+//! let r = rover_cli::run(["rover", "throttle", "1=150"]);
+//! assert_eq!(r.exit.code(), 2);
+//! assert!(r.stderr.contains("-100..=100"));
 //! ```
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 use std::ffi::OsString;
+use std::fmt;
+use std::io::Write;
 
 use clap::{Parser, Subcommand};
 
+#[cfg(feature = "ble")]
+pub mod ble;
+pub mod device;
 pub mod frame;
 pub mod hex;
+pub mod interrupt;
+pub mod link;
+pub mod output;
+pub mod ping;
+pub mod ports;
 pub mod vocab;
+pub mod watch;
 
 /// The exit status of a `rover` invocation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Exit {
     /// 0: done.
     Success,
-    /// 1: the input was read but is invalid (a damaged frame, an unknown
-    /// command id, a parameter the board would refuse).
+    /// 1: the device answered an error code, or the input was read but is
+    /// invalid (a damaged frame, an unknown command id, a parameter the
+    /// board would refuse).
     Invalid,
-    /// 2: the command line itself is wrong; nothing was printed on stdout.
+    /// 2: the command line itself is wrong; nothing was sent and nothing
+    /// was printed on stdout.
     Usage,
+    /// 3: the link failed: no response, port missing, permission denied,
+    /// connection refused.
+    Transport,
 }
 
 impl Exit {
@@ -49,6 +90,18 @@ impl Exit {
             Exit::Success => 0,
             Exit::Invalid => 1,
             Exit::Usage => 2,
+            Exit::Transport => 3,
+        }
+    }
+
+    /// The status for an SDK exit code ([`roverhat::Error::exit_code`]).
+    #[must_use]
+    pub fn from_code(code: u8) -> Exit {
+        match code {
+            0 => Exit::Success,
+            1 => Exit::Invalid,
+            2 => Exit::Usage,
+            _ => Exit::Transport,
         }
     }
 }
@@ -97,18 +150,151 @@ impl Report {
     }
 }
 
+/// Why a subcommand stopped.
+#[derive(Debug)]
+pub enum Failure {
+    /// The command line is wrong (exit 2); nothing was sent.
+    Usage(String),
+    /// The SDK's error: the device's answer (exit 1), a usage error (2) or
+    /// the link (3), as [`roverhat::Error::exit_code`] says.
+    Sdk(roverhat::Error),
+}
+
+impl Failure {
+    /// The exit status for this failure.
+    #[must_use]
+    pub fn exit(&self) -> Exit {
+        match self {
+            Failure::Usage(_) => Exit::Usage,
+            Failure::Sdk(e) => Exit::from_code(e.exit_code()),
+        }
+    }
+}
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Failure::Usage(m) => f.write_str(m),
+            Failure::Sdk(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for Failure {}
+
+impl From<roverhat::Error> for Failure {
+    fn from(e: roverhat::Error) -> Self {
+        Failure::Sdk(e)
+    }
+}
+
+/// Where a subcommand writes: stdout, stderr, and whether stdout is a
+/// terminal (for `watch`'s refreshing table).
+///
+/// A closed stdout (`rover watch | head -3`) is remembered, so streaming
+/// commands can stop quietly ([`Console::closed`]).
+pub struct Console<'a> {
+    out: &'a mut dyn Write,
+    err: &'a mut dyn Write,
+    tty: bool,
+    closed: bool,
+}
+
+impl fmt::Debug for Console<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Console")
+            .field("tty", &self.tty)
+            .field("closed", &self.closed)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a> Console<'a> {
+    /// A console over two writers; `tty` tells whether `out` is a terminal.
+    pub fn new(out: &'a mut dyn Write, err: &'a mut dyn Write, tty: bool) -> Console<'a> {
+        Console {
+            out,
+            err,
+            tty,
+            closed: false,
+        }
+    }
+
+    /// Whether stdout is a terminal.
+    #[must_use]
+    pub fn is_tty(&self) -> bool {
+        self.tty
+    }
+
+    /// Writes `text` to stdout and flushes it. Returns `false` once stdout
+    /// is closed (the reader went away) or fails.
+    pub fn print(&mut self, text: &str) -> bool {
+        if self.closed {
+            return false;
+        }
+        let r = self
+            .out
+            .write_all(text.as_bytes())
+            .and_then(|()| self.out.flush());
+        if r.is_err() {
+            self.closed = true;
+        }
+        !self.closed
+    }
+
+    /// Whether writing to stdout has failed (a closed pipe).
+    #[must_use]
+    pub fn closed(&self) -> bool {
+        self.closed
+    }
+
+    /// Writes `text` to stderr; errors there are ignored, as there is
+    /// nowhere left to report them.
+    pub fn note(&mut self, text: &str) {
+        let _ = self
+            .err
+            .write_all(text.as_bytes())
+            .and_then(|()| self.err.flush());
+    }
+
+    /// Reports `failure` on stderr (`error: ...`) and returns its status.
+    pub fn fail(&mut self, failure: &Failure) -> Exit {
+        self.note(&format!("error: {failure}\n"));
+        failure.exit()
+    }
+}
+
+/// How the exit codes are explained in `--help`.
+pub const EXIT_HELP: &str = "\
+Exit status:
+  0  success
+  1  the device answered an error code (INV_PARAM, INV_CMD, BUSY, FAILURE),
+     or `frame decode` was given an invalid frame
+  2  usage error: bad arguments, a value out of range, no link or two links
+     given (nothing was sent)
+  3  transport error: no response, port missing or in use, permission
+     denied, connection refused, link lost
+
+Device commands need exactly one link: --port PATH, --tcp ADDR (or --ble
+with the cargo feature `ble`). `rover ports` lists serial ports.";
+
 /// The `rover` command line.
 #[derive(Debug, Clone, Parser)]
 #[command(
     name = "rover",
     version,
     about = "Tools for the RoverHatGen2 motor-controller HAT",
-    propagate_version = true
+    propagate_version = true,
+    after_help = EXIT_HELP
 )]
 pub struct Cli {
     /// Print JSON (one object per line) instead of text.
     #[arg(long, global = true)]
     pub json: bool,
+
+    /// The link to the board.
+    #[command(flatten)]
+    pub link: link::LinkArgs,
 
     /// What to do.
     #[command(subcommand)]
@@ -118,13 +304,50 @@ pub struct Cli {
 /// The subcommands of `rover`.
 #[derive(Debug, Clone, Subcommand)]
 pub enum TopCommand {
+    /// The device commands, one per word of the vocabulary.
+    #[command(flatten)]
+    Device(device::DeviceCommand),
+    /// Send any COMMAND of the vocabulary (the same words as `frame encode`)
+    #[command(after_help = vocab::GRAMMAR)]
+    Send(vocab::CommandWords),
+    /// Show telemetry live: a table, JSON Lines or CSV
+    Watch(watch::WatchArgs),
+    /// Measure round-trip latency and commands per second with NOPs
+    Ping(ping::PingArgs),
+    /// List serial ports, with USB details where available
+    Ports,
+    /// Bluetooth LE tools
+    #[cfg(feature = "ble")]
+    #[command(subcommand)]
+    Ble(ble::BleCommand),
     /// Encode and decode UART frames offline
     #[command(subcommand)]
     Frame(frame::FrameCommand),
 }
 
-/// Parses `args` (the first is the program name) and runs the command.
+/// Parses `args` (the first is the program name), runs the command and
+/// collects what it printed.
 pub fn run<I, T>(args: I) -> Report
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let mut out = Vec::new();
+    let mut err = Vec::new();
+    let exit = {
+        let mut con = Console::new(&mut out, &mut err, false);
+        run_on(args, &mut con)
+    };
+    Report {
+        stdout: String::from_utf8_lossy(&out).into_owned(),
+        stderr: String::from_utf8_lossy(&err).into_owned(),
+        exit,
+    }
+}
+
+/// Parses `args` (the first is the program name) and runs the command,
+/// writing to `con` as it goes.
+pub fn run_on<I, T>(args: I, con: &mut Console<'_>) -> Exit
 where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
@@ -137,18 +360,40 @@ where
                 text.push('\n');
             }
             return if e.use_stderr() {
-                Report {
-                    stdout: String::new(),
-                    stderr: text,
-                    exit: Exit::Usage,
-                }
+                con.note(&text);
+                Exit::Usage
             } else {
                 // --help and --version.
-                Report::ok(text)
+                con.print(&text);
+                Exit::Success
             };
         }
     };
+    dispatch(&cli, con)
+}
+
+fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
+    let json = cli.json;
+    let link = &cli.link;
     match &cli.command {
-        TopCommand::Frame(cmd) => frame::run(cmd, cli.json),
+        TopCommand::Device(cmd) => {
+            let (word, args) = cmd.words();
+            device::run_words(word, args, link, json, con)
+        }
+        TopCommand::Send(w) => match w.request() {
+            Ok(req) => device::send(&req, link, json, con),
+            Err(e) => con.fail(&Failure::Usage(e.to_string())),
+        },
+        TopCommand::Watch(args) => watch::run(args, link, json, con),
+        TopCommand::Ping(args) => ping::run(args, link, json, con),
+        TopCommand::Ports => ports::run(json, con),
+        #[cfg(feature = "ble")]
+        TopCommand::Ble(cmd) => ble::run(cmd, json, con),
+        TopCommand::Frame(cmd) => {
+            let r = frame::run(cmd, json);
+            con.print(&r.stdout);
+            con.note(&r.stderr);
+            r.exit
+        }
     }
 }

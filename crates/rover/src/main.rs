@@ -1,12 +1,14 @@
 //! The `rover` binary; everything lives in the `rover_cli` library.
 
-use std::io::Write;
+use std::io::IsTerminal;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let report = rover_cli::run(std::env::args_os());
-    // A closed pipe (`rover ... | head`) is not worth a panic.
-    let _ = std::io::stdout().write_all(report.stdout.as_bytes());
-    let _ = std::io::stderr().write_all(report.stderr.as_bytes());
-    ExitCode::from(report.exit.code())
+    let stdout = std::io::stdout();
+    let tty = stdout.is_terminal();
+    let mut out = stdout.lock();
+    let mut err = std::io::stderr();
+    let mut con = rover_cli::Console::new(&mut out, &mut err, tty);
+    let exit = rover_cli::run_on(std::env::args_os(), &mut con);
+    ExitCode::from(exit.code())
 }

@@ -1,0 +1,136 @@
+//! `rover ble scan`: Bluetooth LE devices in range (cargo feature `ble`).
+//!
+//! Lists what the adapter hears during `--duration`: address, advertised
+//! name, signal strength, and whether the device advertises the RoverHat
+//! Control service (D22), which a board does in the Peripheral role (SW1
+//! held at power-on). Either the name or the address then goes to
+//! `--ble=NAME|ADDR`.
+
+use std::time::Duration;
+
+use btleplug::api::{Central as _, Manager as _, Peripheral as _, ScanFilter};
+use btleplug::platform::Manager;
+use clap::{Args, Subcommand};
+use roverhat::BleError;
+use roverhat_protocol::ble as wire;
+use serde_json::json;
+
+use crate::{Console, Exit, Failure};
+
+/// The subcommands of `rover ble`.
+#[derive(Debug, Clone, Subcommand)]
+pub enum BleCommand {
+    /// List BLE devices in range; RoverHats in the Peripheral role are marked
+    Scan(ScanArgs),
+}
+
+/// Arguments of `rover ble scan`.
+#[derive(Debug, Clone, Args)]
+pub struct ScanArgs {
+    /// How long to listen (e.g. 5s)
+    #[arg(long, value_name = "DURATION", default_value = "5s",
+          value_parser = crate::link::parse_timeout)]
+    pub duration: Duration,
+
+    /// List every device, not only RoverHats
+    #[arg(long)]
+    pub all: bool,
+}
+
+/// One device heard.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Seen {
+    /// Its address.
+    pub address: String,
+    /// Its advertised local name.
+    pub name: Option<String>,
+    /// Signal strength in dBm.
+    pub rssi: Option<i16>,
+    /// Whether it advertises the RoverHat Control service.
+    pub roverhat: bool,
+}
+
+fn backend(e: impl std::fmt::Display) -> BleError {
+    BleError::Backend(e.to_string())
+}
+
+/// Listens for `duration` on the first adapter.
+///
+/// # Errors
+/// [`BleError::NoAdapter`] or a backend error.
+pub fn scan(duration: Duration) -> Result<Vec<Seen>, BleError> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(backend)?;
+    rt.block_on(async {
+        let manager = Manager::new().await.map_err(backend)?;
+        let adapter = manager
+            .adapters()
+            .await
+            .map_err(backend)?
+            .into_iter()
+            .next()
+            .ok_or(BleError::NoAdapter)?;
+        adapter
+            .start_scan(ScanFilter::default())
+            .await
+            .map_err(backend)?;
+        tokio::time::sleep(duration).await;
+        let _ = adapter.stop_scan().await;
+        let mut seen = Vec::new();
+        for p in adapter.peripherals().await.map_err(backend)? {
+            let Ok(Some(props)) = p.properties().await else {
+                continue;
+            };
+            seen.push(Seen {
+                address: props.address.to_string(),
+                name: props.local_name,
+                rssi: props.rssi,
+                roverhat: props.services.iter().any(|u| u.as_u128() == wire::SERVICE),
+            });
+        }
+        seen.sort_by(|a, b| b.roverhat.cmp(&a.roverhat).then(b.rssi.cmp(&a.rssi)));
+        Ok(seen)
+    })
+}
+
+/// `rover ble ...`.
+pub fn run(cmd: &BleCommand, json: bool, con: &mut Console<'_>) -> Exit {
+    let BleCommand::Scan(args) = cmd;
+    let seen = match scan(args.duration) {
+        Ok(s) => s,
+        Err(e) => return con.fail(&Failure::Sdk(roverhat::Error::from(e))),
+    };
+    let shown: Vec<&Seen> = seen.iter().filter(|s| args.all || s.roverhat).collect();
+    let text = if json {
+        let list: Vec<_> = shown
+            .iter()
+            .map(|s| json!({"address": s.address, "name": s.name, "rssi_dbm": s.rssi, "roverhat": s.roverhat}))
+            .collect();
+        format!("{}\n", json!({ "devices": list }))
+    } else if shown.is_empty() {
+        format!(
+            "no RoverHat heard in {:?} ({} other device(s); --all lists them): boot the board \
+             with SW1 held so it advertises in the Peripheral role (LED D1 green)\n",
+            args.duration,
+            seen.len()
+        )
+    } else {
+        shown
+            .iter()
+            .map(|s| {
+                format!(
+                    "{}  {:<20} {:>5}  {}\n",
+                    s.address,
+                    s.name.as_deref().unwrap_or("(no name)"),
+                    s.rssi
+                        .map_or_else(|| String::from("?"), |r| format!("{r}dBm")),
+                    if s.roverhat { "RoverHat" } else { "" }
+                )
+            })
+            .collect()
+    };
+    con.print(&text);
+    Exit::Success
+}

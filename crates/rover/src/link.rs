@@ -1,0 +1,323 @@
+//! Choosing and opening the link to a board: the global flags `--port`,
+//! `--baud`, `--tcp`, `--ble`, `--sim` and `--timeout`.
+//!
+//! Exactly one link must be named; `rover` never picks a serial port on
+//! its own, because the wrong guess would send motor commands to some
+//! other device. With no link the command fails with exit status 2 and a
+//! message that lists the serial ports found and the flags to choose one
+//! ([`no_link_message`]); two links at once are a usage error too.
+//!
+//! ```
+//! use clap::Parser;
+//! use rover_cli::link::{LinkArgs, LinkChoice};
+//!
+//! #[derive(Parser)]
+//! struct Cli {
+//!     #[command(flatten)]
+//!     link: LinkArgs,
+//! }
+//!
+//! let cli = Cli::parse_from(["rover", "--tcp", "127.0.0.1:7878", "--timeout", "80ms"]);
+//! assert_eq!(cli.link.choice().unwrap(), LinkChoice::Tcp("127.0.0.1:7878".into()));
+//! assert_eq!(cli.link.config().timeout.as_millis(), 80);
+//!
+//! let both = Cli::parse_from(["rover", "--tcp", "x:1", "--port", "/dev/ttyUSB0"]);
+//! assert!(both.link.choice().unwrap_err().to_string().contains("one link"));
+//! ```
+
+use std::time::Duration;
+
+use clap::Args;
+use roverhat::transport::serial::DEFAULT_BAUD;
+use roverhat::transport::{SerialTransport, TcpTransport};
+use roverhat::{Config, Rover};
+
+use crate::{ports, Failure};
+
+/// The flags that choose a link, shared by every device command.
+#[derive(Debug, Clone, Default, Args)]
+pub struct LinkArgs {
+    /// Serial port of the board (`/dev/serial0` on a Raspberry Pi, `/dev/ttyUSB0`, `COM3`)
+    #[arg(long, global = true, value_name = "PATH", help_heading = "Link")]
+    pub port: Option<String>,
+
+    /// Baud rate of --port [default: 115200, the board's rate]
+    #[arg(long, global = true, value_name = "BAUD", help_heading = "Link")]
+    pub baud: Option<u32>,
+
+    /// TCP address of the simulator (`rover sim --tcp ADDR`) or a serial-to-TCP bridge
+    #[arg(long, global = true, value_name = "ADDR", help_heading = "Link")]
+    pub tcp: Option<String>,
+
+    /// Bluetooth LE to a board in the Peripheral role: `--ble` for the first
+    /// board advertising the RoverHat service, `--ble=NAME` or `--ble=AA:BB:..`
+    #[cfg(feature = "ble")]
+    #[arg(
+        long,
+        global = true,
+        value_name = "NAME|ADDR",
+        num_args = 0..=1,
+        require_equals = true,
+        default_missing_value = "",
+        help_heading = "Link"
+    )]
+    pub ble: Option<String>,
+
+    /// How long each attempt waits for the board's answer (e.g. 50ms, 0.2s) [default: 50ms]
+    #[arg(
+        long,
+        global = true,
+        value_name = "DURATION",
+        value_parser = parse_timeout,
+        help_heading = "Link"
+    )]
+    pub timeout: Option<Duration>,
+}
+
+/// The link a command line names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkChoice {
+    /// A serial port and its baud rate.
+    Serial {
+        /// The port's path.
+        path: String,
+        /// The baud rate.
+        baud: u32,
+    },
+    /// A TCP address.
+    Tcp(String),
+    /// Bluetooth LE: empty for the first board advertising the service,
+    /// else a name or an address.
+    #[cfg(feature = "ble")]
+    Ble(String),
+}
+
+/// Parses `--timeout`: a duration with a unit, as the vocabulary writes
+/// them (`50ms`, `0.2s`).
+///
+/// # Errors
+/// The vocabulary's message for a malformed duration.
+pub fn parse_timeout(text: &str) -> Result<Duration, String> {
+    crate::vocab::parse_duration(text)
+        .map(|ms| Duration::from_millis(u64::from(ms.get())))
+        .map_err(|e| format!("{e} (e.g. 50ms or 0.5s)"))
+}
+
+impl LinkArgs {
+    /// The flags of the links given, as written.
+    fn given(&self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        if self.port.is_some() {
+            v.push("--port");
+        }
+        if self.tcp.is_some() {
+            v.push("--tcp");
+        }
+        #[cfg(feature = "ble")]
+        if self.ble.is_some() {
+            v.push("--ble");
+        }
+        v
+    }
+
+    /// Whether any link flag was given.
+    #[must_use]
+    pub fn any(&self) -> bool {
+        !self.given().is_empty()
+    }
+
+    /// The one link named.
+    ///
+    /// # Errors
+    /// [`Failure::Usage`] when none or more than one is named, or when
+    /// `--baud` is given without a serial port or as zero.
+    pub fn choice(&self) -> Result<LinkChoice, Failure> {
+        let given = self.given();
+        if given.len() > 1 {
+            return Err(Failure::Usage(format!(
+                "{} each name a link; give one link only",
+                given.join(" and ")
+            )));
+        }
+        if self.baud == Some(0) {
+            return Err(Failure::Usage(String::from(
+                "--baud 0 is not a baud rate; the board runs at 115200",
+            )));
+        }
+        if let Some(path) = &self.port {
+            return Ok(LinkChoice::Serial {
+                path: path.clone(),
+                baud: self.baud.unwrap_or(DEFAULT_BAUD),
+            });
+        }
+        if let Some(addr) = &self.tcp {
+            return Ok(LinkChoice::Tcp(addr.clone()));
+        }
+        #[cfg(feature = "ble")]
+        if let Some(target) = &self.ble {
+            return Ok(LinkChoice::Ble(target.clone()));
+        }
+        Err(Failure::Usage(no_link_message(&ports::list())))
+    }
+
+    /// The client settings the flags ask for.
+    #[must_use]
+    pub fn config(&self) -> Config {
+        let config = Config::default();
+        match self.timeout {
+            Some(t) => config.timeout(t),
+            None => config,
+        }
+    }
+
+    /// Opens the link and returns a client over it.
+    ///
+    /// # Errors
+    /// As [`LinkArgs::choice`]; then the SDK's error for a link that cannot
+    /// be opened (port missing, permission, connection refused).
+    pub fn open(&self) -> Result<Rover, Failure> {
+        let config = self.config();
+        let rover = match self.choice()? {
+            LinkChoice::Serial { path, baud } => {
+                Rover::new(SerialTransport::builder(path).baud_rate(baud).open()?)
+            }
+            LinkChoice::Tcp(addr) => Rover::new(
+                TcpTransport::builder(addr)
+                    .connect_timeout(config.timeout.max(Duration::from_secs(2)))
+                    .connect()?,
+            ),
+            #[cfg(feature = "ble")]
+            LinkChoice::Ble(target) => Rover::over_ble(open_ble(&target)?),
+        };
+        Ok(rover.with_config(config))
+    }
+
+    /// The baud rate the wire runs at, when the link is a UART at a known
+    /// rate: `--port` (at `--baud`), or `--tcp` with an explicit `--baud`
+    /// (a serial-to-TCP bridge).
+    #[must_use]
+    pub fn wire_baud(&self) -> Option<u32> {
+        if self.port.is_some() {
+            Some(self.baud.unwrap_or(DEFAULT_BAUD))
+        } else if self.tcp.is_some() {
+            self.baud
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(feature = "ble")]
+fn open_ble(target: &str) -> Result<roverhat::ble::btleplug::BtleplugLink, Failure> {
+    use roverhat::ble::btleplug::BtleplugLink;
+    let builder = BtleplugLink::builder();
+    let builder = if target.is_empty() {
+        builder
+    } else if is_ble_address(target) {
+        builder.address(target)
+    } else {
+        builder.name(target)
+    };
+    builder
+        .connect()
+        .map_err(|e| Failure::Sdk(roverhat::Error::from(e)))
+}
+
+/// Whether `text` is written as a BLE address (`AA:BB:CC:DD:EE:FF`).
+#[cfg(any(feature = "ble", test))]
+fn is_ble_address(text: &str) -> bool {
+    let parts: Vec<&str> = text.split(':').collect();
+    parts.len() == 6
+        && parts
+            .iter()
+            .all(|p| p.len() == 2 && p.chars().all(|c| c.is_ascii_hexdigit()))
+}
+
+/// The message for a device command given no link: the ports found and
+/// the flags that choose one.
+#[must_use]
+pub fn no_link_message(found: &[ports::PortInfo]) -> String {
+    let mut m = String::from("no link to a board given; rover never picks one on its own.\n");
+    if found.is_empty() {
+        m.push_str("No serial ports were found.\n");
+    } else {
+        m.push_str("Serial ports found:\n");
+        for p in found {
+            m.push_str(&format!("  {}\n", p.summary()));
+        }
+    }
+    m.push_str(
+        "Choose one link:\n\
+         \x20 --port PATH     a serial port: /dev/serial0 is the Raspberry Pi's UART (enable it\n\
+         \x20                 in raspi-config), /dev/ttyUSB0 a USB adapter; --baud sets the rate\n\
+         \x20 --tcp ADDR      the simulator or a serial-to-TCP bridge, e.g. --tcp 127.0.0.1:7878\n\
+         \x20                 (start the simulator with `rover sim --tcp 127.0.0.1:7878`)\n",
+    );
+    if cfg!(feature = "ble") {
+        m.push_str(
+            "  --ble[=NAME]    Bluetooth LE to a board booted in the Peripheral role (hold SW1\n\
+             \x20                 at power-on); `rover ble scan` lists boards\n",
+        );
+    } else {
+        m.push_str("  (Bluetooth LE needs rover built with the cargo feature `ble`)\n");
+    }
+    m.push_str("`rover ports` lists serial ports with their USB details.");
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_link_only() {
+        let none = LinkArgs::default();
+        let msg = none.choice().unwrap_err().to_string();
+        assert!(
+            msg.contains("--port PATH") && msg.contains("--tcp ADDR"),
+            "{msg}"
+        );
+        let both = LinkArgs {
+            port: Some("/dev/x".into()),
+            tcp: Some("a:1".into()),
+            ..LinkArgs::default()
+        };
+        assert!(matches!(both.choice(), Err(Failure::Usage(_))));
+        let serial = LinkArgs {
+            port: Some("/dev/x".into()),
+            baud: Some(9600),
+            ..LinkArgs::default()
+        };
+        assert_eq!(
+            serial.choice().unwrap(),
+            LinkChoice::Serial {
+                path: "/dev/x".into(),
+                baud: 9600
+            }
+        );
+        assert_eq!(serial.wire_baud(), Some(9600));
+        let zero = LinkArgs {
+            baud: Some(0),
+            ..serial
+        };
+        assert!(zero.choice().is_err());
+    }
+
+    #[test]
+    fn message_lists_ports() {
+        let ports = [ports::PortInfo::plain("/dev/ttyUSB7")];
+        let m = no_link_message(&ports);
+        assert!(m.contains("Serial ports found:\n  /dev/ttyUSB7"), "{m}");
+        assert!(no_link_message(&[]).contains("No serial ports were found"));
+    }
+
+    #[test]
+    fn timeouts_and_addresses() {
+        assert_eq!(parse_timeout("50ms"), Ok(Duration::from_millis(50)));
+        assert_eq!(parse_timeout("0.2s"), Ok(Duration::from_millis(200)));
+        assert!(parse_timeout("50").unwrap_err().contains("no unit"));
+        assert!(is_ble_address("AA:bb:0C:DD:EE:FF"));
+        assert!(!is_ble_address("RoverHat"));
+        assert!(!is_ble_address("AA:BB:CC:DD:EE"));
+    }
+}
