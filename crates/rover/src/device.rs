@@ -33,8 +33,11 @@ use crate::{Console, Exit, Failure};
 /// The device commands of `rover`, one per word of the vocabulary.
 #[derive(Debug, Clone, Subcommand)]
 pub enum DeviceCommand {
-    /// Set motor throttles: M=PCT[@DURATION] ..., e.g. `throttle 1=50 2=-100`
-    #[command(after_help = vocab::GRAMMAR)]
+    /// Set motor throttles, e.g. `throttle 1=50 2=-100`.
+    #[command(
+        about = "Set motor throttles: M=PCT[@DURATION] ..., e.g. `throttle 1=50 2=-100`",
+        after_help = vocab::GRAMMAR
+    )]
     Throttle(Words),
     /// Stop every motor (0x0007)
     Kill(Words),
