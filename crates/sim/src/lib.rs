@@ -2,7 +2,18 @@
 //!
 //! The twin runs the firmware core on models of the hardware it drives and
 //! serves the board's UART to host programs as a real serial port would.
-//! This crate holds the parts that do not depend on the firmware itself:
+//!
+//! - [`twin`]: [`twin::Twin`], the firmware core (`roverhat-firmware`) on
+//!   the plant, stepped in virtual time, with UART and in-process BLE
+//!   (Peripheral-role host, Central-role game controller) and a read-only
+//!   view for hosts.
+//! - [`serve`]: the serve loop behind `rover sim`: the UART on a
+//!   pseudo-terminal and/or TCP, paced by `--speed` and `--baud`, with
+//!   `--fault` injection and a `--trace`.
+//! - [`board`]: the firmware's hardware traits over the plant and the NVM.
+//! - [`ble`]: the simulated BLE stack and its delays.
+//!
+//! The parts below do not depend on the firmware:
 //!
 //! - [`physics`]: motors, H-bridges, the rover in its arena, and the IMU,
 //!   TOF and current-sense models, stepped by [`physics::Plant`].
@@ -18,6 +29,24 @@
 //!
 //! Everything is deterministic under [`cli::SimArgs::seed`]: the same seed
 //! and the same host input give the same run, bit for bit.
+//!
+//! ```
+//! use roverhat_sim::twin::{Twin, TwinConfig};
+//! use roverhat_firmware::Role;
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let mut twin = Twin::new(TwinConfig::default().with_role(Role::Peripheral))?;
+//! twin.host_connect()?;
+//! twin.advance_to(50_000); // the board advertises, the host connects
+//! assert!(twin.host_connected());
+//! twin.write_mailbox(&[1])?; // Control Telemetry: on
+//! twin.write_command(&[0x19, 0x00])?;
+//! twin.advance_to(1_200_000);
+//! // The command's answer, then telemetry packets 1 and 2 (D15).
+//! assert_eq!(twin.take_notifications().len(), 3);
+//! # Ok(())
+//! # }
+//! ```
 //!
 //! Decision ids such as "D16" refer to `decisions.md`, the project's record
 //! of what the vendor's guide leaves open.
@@ -36,11 +65,15 @@
     )
 )]
 
+pub mod ble;
+pub mod board;
 pub mod cli;
 pub mod clock;
 pub mod link;
 pub mod nvm;
 pub mod physics;
 pub mod rng;
+pub mod serve;
 pub mod signal;
 pub mod trace;
+pub mod twin;

@@ -104,8 +104,8 @@ pub enum TraceEvent {
     },
     /// The device went through a power-on reset.
     Reset {
-        /// What caused it, e.g. `power_on`, `system_reset`,
-        /// `peripheral_state`, `csa_gains`.
+        /// What caused it: `power_on`, `external`, `system_reset` or
+        /// `settings_changed`.
         cause: String,
     },
     /// An LED changed.
@@ -121,6 +121,12 @@ pub enum TraceEvent {
         offset: usize,
         /// Bytes written.
         len: usize,
+        /// The settings record's sequence number, when it was a record.
+        #[serde(skip_serializing_if = "Option::is_none", default)]
+        sequence: Option<u32>,
+        /// Whether the record read back as written (D11), when known.
+        #[serde(skip_serializing_if = "Option::is_none", default)]
+        verified: Option<bool>,
     },
     /// A BLE link changed state.
     Ble {
@@ -129,6 +135,32 @@ pub enum TraceEvent {
         /// The new state, e.g. `scanning`, `advertising`, `connected`,
         /// `bonded`, `encrypted`, `disconnected`.
         state: String,
+    },
+    /// The device answered a command written over BLE (a Command Response
+    /// notification, D22).
+    BleResponse {
+        /// The command id it answers.
+        command_id: u16,
+        /// The response code.
+        code: u16,
+    },
+    /// The device sent a telemetry notification (D15).
+    Telemetry {
+        /// Packet id: 1 for IMU and TOF, 2 for currents.
+        packet_id: u8,
+        /// The packet index.
+        index: u8,
+    },
+    /// A game-controller report reached the device (Central role, D20).
+    Sticks {
+        /// Left stick X.
+        lx: i16,
+        /// Left stick Y.
+        ly: i16,
+        /// Right stick X.
+        rx: i16,
+        /// Right stick Y.
+        ry: i16,
     },
     /// A host attached to or left the UART link (TCP client, for example).
     Host {
@@ -313,8 +345,29 @@ mod tests {
                 r#"{"t_ms":0.0,"event":"led","led":4,"color":"cyan"}"#,
             ),
             (
-                TraceEvent::NvmWrite { offset: 8, len: 4 },
+                TraceEvent::NvmWrite {
+                    offset: 8,
+                    len: 4,
+                    sequence: None,
+                    verified: None,
+                },
                 r#"{"t_ms":0.0,"event":"nvm_write","offset":8,"len":4}"#,
+            ),
+            (
+                TraceEvent::NvmWrite {
+                    offset: 64,
+                    len: 52,
+                    sequence: Some(2),
+                    verified: Some(true),
+                },
+                r#"{"t_ms":0.0,"event":"nvm_write","offset":64,"len":52,"sequence":2,"verified":true}"#,
+            ),
+            (
+                TraceEvent::Telemetry {
+                    packet_id: 2,
+                    index: 7,
+                },
+                r#"{"t_ms":0.0,"event":"telemetry","packet_id":2,"index":7}"#,
             ),
             (
                 TraceEvent::Ble {

@@ -1,0 +1,50 @@
+//! How fast the whole twin runs (firmware, plant, BLE stack) with a host
+//! sending a command every 10 ms of virtual time:
+//! `cargo run --release -p roverhat-sim --example twin_speed [SECONDS]`
+//! (default 60 s of virtual time). Prints virtual seconds per real second.
+
+use std::time::Instant;
+
+use roverhat_protocol::command::{Command, Switch, Throttle};
+use roverhat_protocol::frame::{CommandFrame, ResponseFrame};
+use roverhat_protocol::ResponseCode;
+use roverhat_sim::twin::{Twin, TwinConfig, TwinError};
+
+fn main() -> Result<(), TwinError> {
+    let virtual_s: u64 = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(60);
+    let mut twin = Twin::new(TwinConfig::default().with_seed(1))?;
+    // A scripted host: telemetry on, then a throttle change or a NOP every
+    // 10 ms, so every response carries fresh sensor samples.
+    let telemetry = CommandFrame::from(Command::ControlTelemetry(Switch::On)).to_bytes();
+    twin.uart_input(0, &telemetry);
+    let _ = twin.take_uart_output();
+
+    let start = Instant::now();
+    let steps = virtual_s * 100;
+    let mut ok = 0u64;
+    for k in 1..=steps {
+        let t_us = k * 10_000;
+        let cmd = if k % 10 == 0 {
+            let p = i64::try_from((k / 10) % 201).unwrap_or(0) - 100;
+            Command::SetAll([Throttle::saturating(p); 4])
+        } else {
+            Command::Nop
+        };
+        twin.uart_input(t_us, &CommandFrame::from(cmd).to_bytes());
+        let out = twin.take_uart_output();
+        if ResponseFrame::parse(&out).is_ok_and(|r| r.code == ResponseCode::Success) {
+            ok += 1;
+        }
+    }
+    let real = start.elapsed().as_secs_f64();
+    #[allow(clippy::cast_precision_loss)]
+    let factor = virtual_s as f64 / real;
+    println!(
+        "{virtual_s} virtual s, {steps} commands ({ok} answered SUCCESS) in {real:.3} real s: \
+         speed factor {factor:.0}x"
+    );
+    Ok(())
+}

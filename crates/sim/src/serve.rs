@@ -1,0 +1,650 @@
+//! The serve loop: the twin's UART on a pseudo-terminal and/or TCP, paced
+//! against the wall clock (`rover sim`).
+//!
+//! [`run`] builds a [`Server`] from [`SimArgs`], prints where hosts connect
+//! on standard output, one `key: value` line each,
+//!
+//! ```text
+//! pty: /dev/pts/5
+//! pty-link: /tmp/rover
+//! tcp: 127.0.0.1:40123
+//! ```
+//!
+//! and serves until the [`Shutdown`] flag is set (SIGINT or SIGTERM), then
+//! writes the trace's `stop` event and removes the pty symlink.
+//!
+//! # Links
+//!
+//! - Without `--tcp`: the pseudo-terminal only (`--pty-link PATH` adds a
+//!   symlink to it).
+//! - `--tcp ADDR` alone: TCP instead of the pseudo-terminal. The line
+//!   printed is the address actually bound, so `--tcp 127.0.0.1:0` lets the
+//!   system pick a free port.
+//! - `--tcp ADDR --pty-link PATH`: both. They feed one UART: bytes from
+//!   either reach the firmware, and each response goes back on the link its
+//!   command came from.
+//!
+//! Each link is wrapped in the standard stack of [`link::uart_stack`]:
+//! `--fault` injection on the wire, `--baud` pacing nearest the device. A
+//! host that goes away (closes the terminal, drops its TCP connection)
+//! never ends the server; the next one is served.
+//!
+//! # Virtual time
+//!
+//! - `--speed real` or `--speed N`: virtual time follows the wall clock, N
+//!   times as fast ([`Pacer`]). Host bytes are taken at the virtual time
+//!   their arrival maps to.
+//! - `--speed max`: virtual time is not tied to the wall clock; it moves
+//!   only by jumping to the next thing that happens, and host bytes are
+//!   taken at the current virtual time. So that a host can still talk to
+//!   the twin interactively, and so that a host that waits for each answer
+//!   sees the same run every time:
+//!   1. bytes on the wire (`--baud`) are always jumped to at once;
+//!   2. the firmware's and the BLE stack's own deadlines are jumped to
+//!      only while the host is quiet: no byte from the host and no byte to
+//!      it for [`MAX_SPEED_HOLD`] of real time;
+//!   3. while the host stays quiet, virtual time runs at most
+//!      [`MAX_IDLE_RUN_US`] (60 s) past its last activity, then waits for
+//!      it. A twin with a repeating deadline does not burn through virtual
+//!      time on its own, and motor timeouts up to a minute still finish.
+//!
+//!   A scripted host that wants the twin to move on (for example past a
+//!   0x0014 timeout) stays quiet a little longer than [`MAX_SPEED_HOLD`].
+//!
+//! # The game controller (`--gamepad`)
+//!
+//! The flag switches the twin's virtual game controller on (Central role
+//! only): it connects, pairs and encrypts as a real one would, and starts
+//! with centred sticks. When standard input is a terminal, keys move the
+//! sticks (tank drive, D20): `w`/`s` left stick Y up/down, `i`/`k` right
+//! stick Y, `space` centres both, `c` switches the controller off and on.
+//! Ctrl-C still stops the server. Without a terminal the controller just
+//! sits connected with centred sticks.
+
+use std::io::{self, Write};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use crate::cli::SimArgs;
+use crate::clock::{Pacer, Speed};
+use crate::link::pty::PtyLink;
+use crate::link::tcp::TcpLink;
+use crate::link::{self, Link, UartLink};
+use crate::signal::Shutdown;
+use crate::trace::TraceEvent;
+use crate::twin::{Twin, TwinConfig, TwinError};
+
+/// At `--speed max`, how long the host must be quiet before the twin's own
+/// deadlines are jumped to.
+pub const MAX_SPEED_HOLD: Duration = Duration::from_millis(20);
+
+/// At `--speed max`, how far virtual time runs past the host's last
+/// activity while the host is quiet, µs.
+pub const MAX_IDLE_RUN_US: u64 = 60_000_000;
+
+/// The longest one [`Server::step`] waits, so the loop sees a shutdown
+/// request promptly.
+pub const MAX_WAIT: Duration = Duration::from_millis(20);
+
+/// Why the server could not start or had to stop.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServeError {
+    /// The twin could not be built (plant options, NVM or trace file).
+    #[error(transparent)]
+    Twin(#[from] TwinError),
+    /// No pseudo-terminal could be opened (or the symlink made).
+    #[error("cannot open a pseudo-terminal: {0}")]
+    Pty(#[source] io::Error),
+    /// The TCP address could not be bound.
+    #[error("cannot listen on {addr}: {source}")]
+    Tcp {
+        /// The address asked for.
+        addr: SocketAddr,
+        /// What the system said.
+        #[source]
+        source: io::Error,
+    },
+    /// A link failed while serving.
+    #[error("UART link {link}: {source}")]
+    Link {
+        /// Which link.
+        link: String,
+        /// What the system said.
+        #[source]
+        source: io::Error,
+    },
+    /// `--gamepad` with `--peripheral`: the controller is the Central
+    /// role's.
+    #[error(
+        "--gamepad drives the Central role's game controller; it cannot be combined with --peripheral"
+    )]
+    GamepadNeedsCentral,
+    /// The terminal for `--gamepad` keys could not be set up.
+    #[error("cannot read keys from the terminal: {0}")]
+    Terminal(#[source] io::Error),
+}
+
+/// Where hosts connect.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Endpoint {
+    /// A pseudo-terminal.
+    Pty {
+        /// The slave device hosts open.
+        path: PathBuf,
+        /// The symlink to it, if one was made.
+        link: Option<PathBuf>,
+    },
+    /// A TCP listener.
+    Tcp {
+        /// The address bound.
+        addr: SocketAddr,
+    },
+}
+
+impl std::fmt::Display for Endpoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Endpoint::Pty { path, .. } => write!(f, "pty {}", path.display()),
+            Endpoint::Tcp { addr } => write!(f, "tcp {addr}"),
+        }
+    }
+}
+
+struct Port {
+    endpoint: Endpoint,
+    link: UartLink<Box<dyn Link + Send>>,
+    connected: bool,
+}
+
+/// The twin with its UART links, stepped by [`Server::step`]. See the
+/// [module docs](self).
+pub struct Server {
+    twin: Twin,
+    ports: Vec<Port>,
+    pacer: Pacer,
+    reply_to: usize,
+    buf: Vec<u8>,
+    last_activity: Instant,
+    last_activity_us: u64,
+    keys: Option<keys::Keyboard>,
+}
+
+impl std::fmt::Debug for Server {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Server")
+            .field("twin", &self.twin)
+            .field("endpoints", &self.endpoints())
+            .field("speed", &self.pacer.speed())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Server {
+    /// Opens the links and powers the twin on, per `args`.
+    ///
+    /// # Errors
+    /// [`ServeError`] if the twin, a link or the terminal cannot be set up.
+    pub fn new(args: &SimArgs) -> Result<Server, ServeError> {
+        if args.gamepad && args.peripheral {
+            return Err(ServeError::GamepadNeedsCentral);
+        }
+        let twin = Twin::new(TwinConfig::from_args(args)?)?;
+        let mut transports: Vec<(Endpoint, Box<dyn Link + Send>)> = Vec::new();
+        if args.tcp.is_none() || args.pty_link.is_some() {
+            let pty = PtyLink::open(args.pty_link.as_deref()).map_err(ServeError::Pty)?;
+            let endpoint = Endpoint::Pty {
+                path: pty.slave_path().to_path_buf(),
+                link: pty.symlink().map(PathBuf::from),
+            };
+            transports.push((endpoint, Box::new(pty)));
+        }
+        if let Some(addr) = args.tcp {
+            let tcp = TcpLink::bind(addr).map_err(|source| ServeError::Tcp { addr, source })?;
+            let bound = tcp
+                .local_addr()
+                .map_err(|source| ServeError::Tcp { addr, source })?;
+            transports.push((Endpoint::Tcp { addr: bound }, Box::new(tcp)));
+        }
+        let mut ports = Vec::new();
+        for (i, (endpoint, transport)) in (0u64..).zip(transports) {
+            let link = link::uart_stack(transport, args.baud, args.fault, args.seed ^ i).map_err(
+                |source| ServeError::Link {
+                    link: endpoint.to_string(),
+                    source,
+                },
+            )?;
+            let connected = link.is_connected();
+            ports.push(Port {
+                endpoint,
+                link,
+                connected,
+            });
+        }
+        let mut server = Server {
+            twin,
+            ports,
+            pacer: Pacer::new(args.speed, 0),
+            reply_to: 0,
+            buf: Vec::new(),
+            last_activity: Instant::now(),
+            last_activity_us: 0,
+            keys: None,
+        };
+        if args.gamepad {
+            // In the Central role (checked above): cannot fail.
+            let _ = server.twin.controller_connect();
+            server.keys = keys::Keyboard::open().map_err(ServeError::Terminal)?;
+        }
+        Ok(server)
+    }
+
+    /// Where hosts connect.
+    #[must_use]
+    pub fn endpoints(&self) -> Vec<Endpoint> {
+        self.ports.iter().map(|p| p.endpoint.clone()).collect()
+    }
+
+    /// The pseudo-terminal's slave device, if one is served.
+    #[must_use]
+    pub fn pty_path(&self) -> Option<PathBuf> {
+        self.ports.iter().find_map(|p| match &p.endpoint {
+            Endpoint::Pty { path, .. } => Some(path.clone()),
+            Endpoint::Tcp { .. } => None,
+        })
+    }
+
+    /// The TCP address bound, if TCP is served.
+    #[must_use]
+    pub fn tcp_addr(&self) -> Option<SocketAddr> {
+        self.ports.iter().find_map(|p| match &p.endpoint {
+            Endpoint::Tcp { addr } => Some(*addr),
+            Endpoint::Pty { .. } => None,
+        })
+    }
+
+    /// The lines [`run`] prints at start: `pty: PATH`, `pty-link: PATH`,
+    /// `tcp: ADDR`, each ending in a newline.
+    #[must_use]
+    pub fn banner(&self) -> String {
+        let mut s = String::new();
+        for p in &self.ports {
+            match &p.endpoint {
+                Endpoint::Pty { path, link } => {
+                    s.push_str(&format!("pty: {}\n", path.display()));
+                    if let Some(l) = link {
+                        s.push_str(&format!("pty-link: {}\n", l.display()));
+                    }
+                }
+                Endpoint::Tcp { addr } => s.push_str(&format!("tcp: {addr}\n")),
+            }
+        }
+        s
+    }
+
+    /// The twin.
+    #[must_use]
+    pub fn twin(&self) -> &Twin {
+        &self.twin
+    }
+
+    /// The twin, writable (for hosts that drive the BLE side too).
+    pub fn twin_mut(&mut self) -> &mut Twin {
+        &mut self.twin
+    }
+
+    /// The speed of virtual time.
+    #[must_use]
+    pub fn speed(&self) -> Speed {
+        self.pacer.speed()
+    }
+
+    /// One round: advances virtual time as the speed says, moves host bytes
+    /// in and device bytes out, then waits (at most [`MAX_WAIT`]) for the
+    /// next thing to do.
+    ///
+    /// # Errors
+    /// [`ServeError::Link`] if a link fails (a host going away is not a
+    /// failure).
+    pub fn step(&mut self) -> Result<(), ServeError> {
+        match self.pacer.speed() {
+            Speed::Factor(_) => self.step_paced(),
+            Speed::Max => self.step_max(),
+        }
+    }
+
+    /// Steps until `shutdown` is requested.
+    ///
+    /// # Errors
+    /// As [`Server::step`].
+    pub fn run_until(&mut self, shutdown: &Shutdown) -> Result<(), ServeError> {
+        while !shutdown.requested() {
+            self.step()?;
+            if self.keys.as_ref().is_some_and(keys::Keyboard::quit) {
+                shutdown.request();
+            }
+        }
+        Ok(())
+    }
+
+    /// Ends the trace with a `stop` event (`reason`, e.g. `signal`).
+    pub fn finish(&mut self, reason: &str) {
+        drop(self.twin.finish_trace(reason));
+    }
+
+    fn step_paced(&mut self) -> Result<(), ServeError> {
+        let target = self.pacer.virtual_now().unwrap_or(self.twin.now());
+        self.twin.advance_to(target);
+        let now = self.twin.now();
+        self.exchange(now)?;
+        self.poll_keys();
+        let next = [self.twin.next_deadline(), self.link_deadline()]
+            .into_iter()
+            .flatten()
+            .min();
+        let wait = next.map_or(MAX_WAIT, |t| self.pacer.time_until(t));
+        self.wait(wait)
+    }
+
+    fn step_max(&mut self) -> Result<(), ServeError> {
+        let now = self.twin.now();
+        let active = self.exchange(now)? | self.poll_keys();
+        if active {
+            self.last_activity = Instant::now();
+            self.last_activity_us = now;
+        }
+        // Bytes on the wire belong to the exchange with the host.
+        if let Some(t) = self.link_deadline() {
+            self.twin.advance_to(t);
+            return Ok(());
+        }
+        let quiet = self.last_activity.elapsed();
+        if quiet < MAX_SPEED_HOLD {
+            return self.wait(MAX_SPEED_HOLD - quiet);
+        }
+        let limit = self.last_activity_us.saturating_add(MAX_IDLE_RUN_US);
+        match self.twin.next_deadline().filter(|&t| t <= limit) {
+            Some(t) => {
+                self.twin.advance_to(t);
+                Ok(())
+            }
+            None => self.wait(MAX_WAIT),
+        }
+    }
+
+    fn link_deadline(&self) -> Option<u64> {
+        self.ports
+            .iter()
+            .filter_map(|p| p.link.next_deadline())
+            .min()
+    }
+
+    /// Moves bytes between the links and the twin at virtual time `now`;
+    /// returns whether any moved.
+    fn exchange(&mut self, now: u64) -> Result<bool, ServeError> {
+        let Server {
+            twin,
+            ports,
+            reply_to,
+            buf,
+            ..
+        } = self;
+        let mut moved = false;
+        for (i, port) in ports.iter_mut().enumerate() {
+            let fail = |source| ServeError::Link {
+                link: port.endpoint.to_string(),
+                source,
+            };
+            buf.clear();
+            port.link.recv(now, buf).map_err(fail)?;
+            let connected = port.link.is_connected();
+            if connected != port.connected {
+                port.connected = connected;
+                twin.trace_event(now, &TraceEvent::Host { connected });
+            }
+            if !buf.is_empty() {
+                twin.uart_input(now, buf);
+                *reply_to = i;
+                moved = true;
+            }
+        }
+        let out = twin.take_uart_output();
+        if !out.is_empty() {
+            moved = true;
+            if let Some(port) = ports.get_mut(*reply_to) {
+                port.link
+                    .send(now, &out)
+                    .map_err(|source| ServeError::Link {
+                        link: port.endpoint.to_string(),
+                        source,
+                    })?;
+            }
+        }
+        for port in ports.iter_mut() {
+            port.link.poll(now).map_err(|source| ServeError::Link {
+                link: port.endpoint.to_string(),
+                source,
+            })?;
+            for fault in port.link.inner_mut().take_events() {
+                twin.trace_fault(&fault);
+            }
+        }
+        Ok(moved)
+    }
+
+    /// Applies waiting key presses to the virtual controller; returns
+    /// whether there were any.
+    fn poll_keys(&mut self) -> bool {
+        let Some(kb) = self.keys.as_mut() else {
+            return false;
+        };
+        let mut any = false;
+        while let Some(action) = kb.next_action() {
+            any = true;
+            match action {
+                keys::Action::Sticks { ly, ry } => {
+                    let _ = self.twin.controller_report(0, ly, 0, ry);
+                }
+                keys::Action::Toggle => {
+                    if self.twin.controller_connected() || self.twin.radio().controller_on() {
+                        self.twin.controller_disconnect();
+                    } else {
+                        let _ = self.twin.controller_connect();
+                    }
+                }
+            }
+        }
+        any
+    }
+
+    fn wait(&self, d: Duration) -> Result<(), ServeError> {
+        let mut d = d.min(MAX_WAIT);
+        if self.keys.is_some() {
+            d = d.min(Duration::from_millis(5));
+        }
+        if d.is_zero() {
+            return Ok(());
+        }
+        let share = if self.ports.len() > 1 {
+            d.min(Duration::from_millis(2))
+        } else {
+            d
+        };
+        match self.ports.first() {
+            Some(p) => p
+                .link
+                .wait_readable(share)
+                .map_err(|source| ServeError::Link {
+                    link: p.endpoint.to_string(),
+                    source,
+                }),
+            None => {
+                std::thread::sleep(d);
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Serves the twin per `args` until `shutdown` is requested: prints the
+/// endpoints ([`Server::banner`]) on standard output, a summary on standard
+/// error, steps the server, and on the way out writes the trace's `stop`
+/// event and removes the pty symlink.
+///
+/// # Errors
+/// [`ServeError`] if the server cannot start or a link fails.
+pub fn run(args: &SimArgs, shutdown: &Shutdown) -> Result<(), ServeError> {
+    let mut server = Server::new(args)?;
+    let mut out = io::stdout().lock();
+    let _ = out.write_all(server.banner().as_bytes());
+    let _ = out.flush();
+    drop(out);
+    let view = server.twin().view();
+    eprintln!(
+        "roverhat twin: {:?} role, speed {}, seed {}, baud {}, faults {}{}",
+        view.role,
+        server.speed(),
+        args.seed,
+        args.baud
+            .map_or_else(|| "unpaced".to_owned(), |b| b.to_string()),
+        args.fault
+            .map_or_else(|| "none".to_owned(), |f| f.to_string()),
+        args.trace
+            .as_ref()
+            .map_or_else(String::new, |p| format!(", trace {}", p.display())),
+    );
+    if server.keys.is_some() {
+        eprintln!("{}", keys::HELP);
+    }
+    let result = server.run_until(shutdown);
+    if let Some(e) = server.twin().trace_error() {
+        eprintln!("roverhat twin: the trace stopped early: {e}");
+    }
+    server.finish(if result.is_ok() { "signal" } else { "error" });
+    result
+}
+
+/// Keys on the terminal that move the virtual controller's sticks.
+mod keys {
+    use std::io::{self, IsTerminal, Read};
+    use std::os::fd::AsFd;
+
+    use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+    use nix::sys::termios::{self, LocalFlags, SetArg, SpecialCharacterIndices, Termios};
+
+    pub(super) const HELP: &str = "gamepad keys: w/s left stick Y, i/k right stick Y, \
+                                   space centre, c controller off/on, q or Ctrl-C quit";
+
+    /// One step of a stick, raw units (a quarter of full deflection).
+    const STEP: i16 = 8192;
+
+    pub(super) enum Action {
+        Sticks { ly: i16, ry: i16 },
+        Toggle,
+    }
+
+    /// Standard input in non-canonical, no-echo mode (signals still work),
+    /// restored on drop.
+    pub(super) struct Keyboard {
+        saved: Termios,
+        ly: i16,
+        ry: i16,
+        eof: bool,
+        quit: bool,
+    }
+
+    fn step(v: i16, up: bool) -> i16 {
+        let v = if up {
+            v.saturating_add(STEP)
+        } else {
+            v.saturating_sub(STEP)
+        };
+        v.clamp(-32767, 32767)
+    }
+
+    impl Keyboard {
+        /// `None` when standard input is not a terminal.
+        pub(super) fn open() -> io::Result<Option<Keyboard>> {
+            let stdin = io::stdin();
+            if !stdin.is_terminal() {
+                return Ok(None);
+            }
+            let saved = termios::tcgetattr(stdin.as_fd()).map_err(io::Error::from)?;
+            let mut t = saved.clone();
+            t.local_flags.remove(LocalFlags::ICANON | LocalFlags::ECHO);
+            for (index, value) in [
+                (SpecialCharacterIndices::VMIN, 1),
+                (SpecialCharacterIndices::VTIME, 0),
+            ] {
+                if let Some(c) = t.control_chars.get_mut(index as usize) {
+                    *c = value;
+                }
+            }
+            termios::tcsetattr(stdin.as_fd(), SetArg::TCSANOW, &t).map_err(io::Error::from)?;
+            Ok(Some(Keyboard {
+                saved,
+                ly: 0,
+                ry: 0,
+                eof: false,
+                quit: false,
+            }))
+        }
+
+        pub(super) fn quit(&self) -> bool {
+            self.quit
+        }
+
+        fn read_byte(&mut self) -> Option<u8> {
+            if self.eof {
+                return None;
+            }
+            let stdin = io::stdin();
+            let mut fds = [PollFd::new(stdin.as_fd(), PollFlags::POLLIN)];
+            match poll(&mut fds, PollTimeout::ZERO) {
+                Ok(n) if n > 0 => {}
+                _ => return None,
+            }
+            let mut b = [0u8; 1];
+            match stdin.lock().read(&mut b) {
+                Ok(1) => Some(b.first().copied().unwrap_or_default()),
+                Ok(_) | Err(_) => {
+                    self.eof = true;
+                    None
+                }
+            }
+        }
+
+        pub(super) fn next_action(&mut self) -> Option<Action> {
+            loop {
+                let b = self.read_byte()?;
+                match b {
+                    b'w' | b'W' => self.ly = step(self.ly, true),
+                    b's' | b'S' => self.ly = step(self.ly, false),
+                    b'i' | b'I' => self.ry = step(self.ry, true),
+                    b'k' | b'K' => self.ry = step(self.ry, false),
+                    b' ' => {
+                        self.ly = 0;
+                        self.ry = 0;
+                    }
+                    b'c' | b'C' => return Some(Action::Toggle),
+                    b'q' | b'Q' => {
+                        self.quit = true;
+                        return None;
+                    }
+                    _ => continue,
+                }
+                return Some(Action::Sticks {
+                    ly: self.ly,
+                    ry: self.ry,
+                });
+            }
+        }
+    }
+
+    impl Drop for Keyboard {
+        fn drop(&mut self) {
+            let _ = termios::tcsetattr(io::stdin().as_fd(), SetArg::TCSANOW, &self.saved);
+        }
+    }
+}
