@@ -8,12 +8,16 @@
 //! - [`hex`]: reading and printing bytes in hex;
 //! - [`frame`]: `rover frame encode|decode`, the offline frame tool;
 //! - [`link`]: the global flags that choose the link (`--port`, `--tcp`,
-//!   `--ble`, `--timeout`);
+//!   `--sim`, `--ble`, `--timeout`);
 //! - [`device`]: the device commands (`rover throttle 1=50`, `rover kill`,
 //!   ... and `rover send COMMAND`);
 //! - [`watch`], [`ping`], [`ports`]: live telemetry, link latency, the
 //!   serial ports found;
-//! - [`output`]: how sensor values are printed, in text and JSON.
+//! - [`sim`]: the digital twin as an in-process link (`--sim`) and
+//!   `rover sim`, which serves it on a pseudo-terminal or TCP;
+//! - [`demo`]: `rover demo`, a short unattended mission on the twin;
+//! - [`output`]: how sensor values are printed, in text and JSON;
+//! - [`interrupt`]: Ctrl-C as a flag for the long-running subcommands.
 //!
 //! [`run`] parses a command line and returns a [`Report`]: what was printed
 //! on stdout and stderr and the exit status. [`run_on`] does the same but
@@ -54,6 +58,7 @@ use clap::{Parser, Subcommand};
 
 #[cfg(feature = "ble")]
 pub mod ble;
+pub mod demo;
 pub mod device;
 pub mod frame;
 pub mod hex;
@@ -62,6 +67,7 @@ pub mod link;
 pub mod output;
 pub mod ping;
 pub mod ports;
+pub mod sim;
 pub mod vocab;
 pub mod watch;
 
@@ -275,8 +281,9 @@ Exit status:
   3  transport error: no response, port missing or in use, permission
      denied, connection refused, link lost
 
-Device commands need exactly one link: --port PATH, --tcp ADDR (or --ble
-with the cargo feature `ble`). `rover ports` lists serial ports.";
+Device commands need exactly one link: --port PATH, --tcp ADDR, --sim (the
+in-process twin), or --ble with the cargo feature `ble`. `rover ports` lists
+serial ports.";
 
 /// The `rover` command line.
 #[derive(Debug, Clone, Parser)]
@@ -316,6 +323,10 @@ pub enum TopCommand {
     Ping(ping::PingArgs),
     /// List serial ports, with USB details where available
     Ports,
+    /// Serve the digital twin on a pseudo-terminal or TCP (`rover sim --help`)
+    Sim(sim::SimPassthrough),
+    /// Drive a short mission on the in-process twin: to a wall, turn, back
+    Demo(demo::DemoArgs),
     /// Bluetooth LE tools
     #[cfg(feature = "ble")]
     #[command(subcommand)]
@@ -387,6 +398,15 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
         TopCommand::Watch(args) => watch::run(args, link, json, con),
         TopCommand::Ping(args) => ping::run(args, link, json, con),
         TopCommand::Ports => ports::run(json, con),
+        TopCommand::Sim(args) => sim::serve(args, link, con),
+        TopCommand::Demo(args) => {
+            if link.any() {
+                return con.fail(&Failure::Usage(String::from(
+                    "rover demo runs its own in-process twin; drop the link flags",
+                )));
+            }
+            demo::run(args, json, con)
+        }
         #[cfg(feature = "ble")]
         TopCommand::Ble(cmd) => ble::run(cmd, json, con),
         TopCommand::Frame(cmd) => {

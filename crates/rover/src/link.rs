@@ -32,6 +32,9 @@ use roverhat::transport::serial::DEFAULT_BAUD;
 use roverhat::transport::{SerialTransport, TcpTransport};
 use roverhat::{Config, Rover};
 
+use roverhat_sim::twin::TwinConfig;
+
+use crate::sim::TwinLink;
 use crate::{ports, Failure};
 
 /// The flags that choose a link, shared by every device command.
@@ -63,6 +66,10 @@ pub struct LinkArgs {
     )]
     pub ble: Option<String>,
 
+    /// The digital twin, in-process (a fresh board in a 3 m x 2 m arena, real time)
+    #[arg(long, global = true, help_heading = "Link")]
+    pub sim: bool,
+
     /// How long each attempt waits for the board's answer (e.g. 50ms, 0.2s) [default: 50ms]
     #[arg(
         long,
@@ -86,6 +93,8 @@ pub enum LinkChoice {
     },
     /// A TCP address.
     Tcp(String),
+    /// The in-process twin.
+    Sim,
     /// Bluetooth LE: empty for the first board advertising the service,
     /// else a name or an address.
     #[cfg(feature = "ble")]
@@ -116,6 +125,9 @@ impl LinkArgs {
         #[cfg(feature = "ble")]
         if self.ble.is_some() {
             v.push("--ble");
+        }
+        if self.sim {
+            v.push("--sim");
         }
         v
     }
@@ -157,6 +169,9 @@ impl LinkArgs {
         if let Some(target) = &self.ble {
             return Ok(LinkChoice::Ble(target.clone()));
         }
+        if self.sim {
+            return Ok(LinkChoice::Sim);
+        }
         Err(Failure::Usage(no_link_message(&ports::list())))
     }
 
@@ -185,6 +200,10 @@ impl LinkArgs {
                 TcpTransport::builder(addr)
                     .connect_timeout(config.timeout.max(Duration::from_secs(2)))
                     .connect()?,
+            ),
+            LinkChoice::Sim => Rover::new(
+                TwinLink::new(TwinConfig::default(), 1.0)
+                    .map_err(|e| Failure::Usage(format!("cannot start the twin: {e}")))?,
             ),
             #[cfg(feature = "ble")]
             LinkChoice::Ble(target) => Rover::over_ble(open_ble(&target)?),
@@ -261,6 +280,7 @@ pub fn no_link_message(found: &[ports::PortInfo]) -> String {
     } else {
         m.push_str("  (Bluetooth LE needs rover built with the cargo feature `ble`)\n");
     }
+    m.push_str("  --sim           the digital twin, in-process (`rover demo` shows it driving)\n");
     m.push_str("`rover ports` lists serial ports with their USB details.");
     m
 }

@@ -1,0 +1,365 @@
+//! The digital twin from the command line: `--sim` (the twin in-process
+//! as the link of any device command) and `rover sim` (the twin served on
+//! a pseudo-terminal or TCP for other programs).
+//!
+//! [`TwinLink`] is the in-process link: a [`Transport`] over a
+//! [`Twin`] that runs the twin in step with the wall clock, `speed` times
+//! as fast. Virtual time is `speed` times the wall time since the link was
+//! made; every call first brings the twin up to that time (the twin is
+//! deterministic and nothing else feeds it, so catching up lazily is the
+//! same as running it continuously), then feeds or collects bytes. The
+//! device answers within 1 ms of virtual time (D23), so a command's round
+//! trip is a fraction of a millisecond of wall time.
+//!
+//! A client over a faster-than-real-time twin must wait out resets in
+//! virtual time too: [`client_config`] scales the SDK's reset and busy
+//! waits by `1 / speed`.
+//!
+//! ```
+//! use roverhat::Rover;
+//! use rover_cli::sim::{client_config, TwinLink};
+//! use roverhat_sim::twin::TwinConfig;
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let link = TwinLink::new(TwinConfig::default(), 4.0)?;
+//! let twin = link.clone();
+//! let mut rover = Rover::new(link).with_config(client_config(4.0));
+//! rover.set_all([roverhat::Throttle::new(50)?; 4])?;
+//! assert_eq!(twin.view().throttles, [50; 4]);
+//! rover.kill()?;
+//! # Ok(())
+//! # }
+//! ```
+
+use std::collections::VecDeque;
+use std::ffi::OsString;
+use std::io;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use clap::{Args, Parser};
+use roverhat::transport::Transport;
+use roverhat::Config;
+use roverhat_sim::cli::SimArgs;
+use roverhat_sim::twin::{Twin, TwinConfig, TwinError, TwinView};
+
+use crate::link::LinkArgs;
+use crate::{Console, Exit, Failure};
+
+/// Longest sleep inside a read, so the twin is looked at often.
+const SLICE: Duration = Duration::from_millis(1);
+
+struct Shared {
+    twin: Twin,
+    epoch: Instant,
+    /// Virtual time of the twin at `epoch`, µs.
+    base_us: u64,
+    speed: f64,
+    pending: VecDeque<u8>,
+}
+
+impl Shared {
+    /// Virtual time now, µs.
+    fn virtual_now(&self) -> u64 {
+        let wall = self.epoch.elapsed().as_secs_f64();
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let us = (wall * self.speed * 1e6) as u64;
+        self.base_us.saturating_add(us)
+    }
+
+    /// Brings the twin up to now and collects what it sent.
+    fn catch_up(&mut self) -> u64 {
+        let t = self.virtual_now();
+        self.twin.advance_to(t);
+        self.pending.extend(self.twin.take_uart_output());
+        t
+    }
+}
+
+/// The twin as an in-process UART link; clones share one twin. See the
+/// [module docs](self).
+#[derive(Clone)]
+pub struct TwinLink {
+    shared: Arc<Mutex<Shared>>,
+}
+
+impl std::fmt::Debug for TwinLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TwinLink").finish_non_exhaustive()
+    }
+}
+
+impl TwinLink {
+    /// A fresh twin from `config`, run `speed` times as fast as the wall
+    /// clock (1.0 for real time; values below 0.001 count as 0.001).
+    ///
+    /// # Errors
+    /// [`TwinError`] if the twin cannot be built.
+    pub fn new(config: TwinConfig, speed: f64) -> Result<TwinLink, TwinError> {
+        let twin = Twin::new(config)?;
+        let base_us = twin.now();
+        Ok(TwinLink {
+            shared: Arc::new(Mutex::new(Shared {
+                twin,
+                epoch: Instant::now(),
+                base_us,
+                speed: if speed.is_finite() {
+                    speed.max(0.001)
+                } else {
+                    1.0
+                },
+                pending: VecDeque::new(),
+            })),
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Shared> {
+        self.shared
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// The twin's state now (pose, throttles, true currents, ...).
+    #[must_use]
+    pub fn view(&self) -> TwinView {
+        let mut s = self.lock();
+        s.catch_up();
+        s.twin.view()
+    }
+
+    /// The speed factor.
+    #[must_use]
+    pub fn speed(&self) -> f64 {
+        self.lock().speed
+    }
+
+    /// Runs `f` on the twin, brought up to now.
+    pub fn with_twin<R>(&self, f: impl FnOnce(&mut Twin) -> R) -> R {
+        let mut s = self.lock();
+        s.catch_up();
+        f(&mut s.twin)
+    }
+}
+
+impl Transport for TwinLink {
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
+        let mut s = self.lock();
+        let t = s.catch_up();
+        s.twin.uart_input(t, bytes);
+        let out = s.twin.take_uart_output();
+        s.pending.extend(out);
+        Ok(())
+    }
+
+    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
+        if buf.is_empty() {
+            return Ok(0);
+        }
+        loop {
+            {
+                let mut s = self.lock();
+                s.catch_up();
+                if !s.pending.is_empty() {
+                    let n = buf.len().min(s.pending.len());
+                    for (slot, b) in buf.iter_mut().zip(s.pending.drain(..n)) {
+                        *slot = b;
+                    }
+                    return Ok(n);
+                }
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(0);
+            }
+            thread::sleep(deadline.saturating_duration_since(now).min(SLICE));
+        }
+    }
+
+    fn discard_input(&mut self) -> io::Result<usize> {
+        let mut s = self.lock();
+        s.catch_up();
+        let n = s.pending.len();
+        s.pending.clear();
+        Ok(n)
+    }
+
+    fn describe(&self) -> String {
+        let speed = self.lock().speed;
+        if (speed - 1.0).abs() < f64::EPSILON {
+            String::from("in-process twin")
+        } else {
+            format!("in-process twin (x{speed})")
+        }
+    }
+}
+
+/// The SDK settings for a twin running `speed` times as fast: the reset
+/// windows (D10) and busy waits in wall time.
+#[must_use]
+pub fn client_config(speed: f64) -> Config {
+    let speed = if speed.is_finite() && speed > 0.0 {
+        speed
+    } else {
+        1.0
+    };
+    let d = Config::default();
+    let scale = |x: Duration| x.div_f64(speed);
+    d.clone()
+        .settings_reset_delay(scale(d.settings_reset_delay))
+        .system_reset_delay(scale(d.system_reset_delay))
+        .busy_wait(scale(d.busy_wait))
+        .busy_poll(scale(d.busy_poll).max(Duration::from_millis(1)))
+        .boot_grace(scale(d.boot_grace).max(Duration::from_millis(20)))
+}
+
+/// Arguments after `rover sim`, handed to the twin's own parser (its
+/// options `--tcp` and `--baud` share their names with the link flags, so
+/// they cannot be declared twice).
+#[derive(Debug, Clone, Args)]
+#[command(disable_help_flag = true)]
+pub struct SimPassthrough {
+    /// Options of the twin; `rover sim --help` lists them
+    #[arg(
+        value_name = "OPTIONS",
+        num_args = 0..,
+        trailing_var_arg = true,
+        allow_hyphen_values = true
+    )]
+    pub args: Vec<OsString>,
+}
+
+/// The parser of `rover sim`'s own options.
+#[derive(Debug, Parser)]
+#[command(
+    name = "rover sim",
+    about = "Serve the digital twin's UART on a pseudo-terminal or TCP until Ctrl-C",
+    after_help = "Connect with `rover --port PTY ...` or `rover --tcp ADDR ...`, or any program that speaks the UART protocol."
+)]
+struct SimCli {
+    #[command(flatten)]
+    sim: SimArgs,
+}
+
+/// Parses `rover sim`'s options: the link flags `--tcp` and `--baud`
+/// given anywhere on the command line mean the twin's own.
+///
+/// # Errors
+/// clap's error (help included) for the options.
+fn sim_args(link: &LinkArgs, rest: &[OsString]) -> Result<SimArgs, clap::Error> {
+    let mut argv: Vec<OsString> = vec![OsString::from("rover sim")];
+    if let Some(tcp) = &link.tcp {
+        argv.push("--tcp".into());
+        argv.push(tcp.into());
+    }
+    if let Some(baud) = link.baud {
+        argv.push("--baud".into());
+        argv.push(baud.to_string().into());
+    }
+    argv.extend(rest.iter().cloned());
+    SimCli::try_parse_from(argv).map(|c| c.sim)
+}
+
+/// `rover sim`: serves the twin until Ctrl-C.
+pub fn serve(args: &SimPassthrough, link: &LinkArgs, con: &mut Console<'_>) -> Exit {
+    if link.port.is_some() {
+        return con.fail(&Failure::Usage(String::from(
+            "rover sim makes a pseudo-terminal for hosts to open (--pty-link PATH names it); \
+             --port names a port to talk to",
+        )));
+    }
+    let sim = match sim_args(link, &args.args) {
+        Ok(s) => s,
+        Err(e) => {
+            let text = e.render().to_string();
+            return if e.use_stderr() {
+                con.note(&text);
+                Exit::Usage
+            } else {
+                con.print(&text);
+                Exit::Success
+            };
+        }
+    };
+    let shutdown = match roverhat_sim::signal::Shutdown::install() {
+        Ok(s) => s,
+        Err(e) => {
+            return con.fail(&Failure::Usage(format!(
+                "cannot install the Ctrl-C handler: {e}"
+            )))
+        }
+    };
+    match roverhat_sim::serve::run(&sim, &shutdown) {
+        Ok(()) => Exit::Success,
+        Err(e) => {
+            con.note(&format!("error: {e}\n"));
+            Exit::Transport
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use roverhat::{Rover, Switch, Throttle};
+
+    #[test]
+    fn commands_reach_the_twin() {
+        let link = TwinLink::new(TwinConfig::default(), 1.0).unwrap();
+        let twin = link.clone();
+        let mut rover = Rover::new(link);
+        rover.set_all([Throttle::new(40).unwrap(); 4]).unwrap();
+        assert_eq!(twin.view().throttles, [40; 4]);
+        rover.set_telemetry(Switch::On).unwrap();
+        let r = rover.read_sensors().unwrap();
+        assert!(
+            (r.accel_mg()[2] - 1000.0).abs() < 100.0,
+            "{:?}",
+            r.accel_mg()
+        );
+        rover.kill().unwrap();
+        assert_eq!(twin.view().throttles, [0; 4]);
+        assert!(rover.link_name().contains("twin"));
+    }
+
+    #[test]
+    fn fast_twin_waits_out_resets_in_virtual_time() {
+        let speed = 20.0;
+        let link = TwinLink::new(TwinConfig::default(), speed).unwrap();
+        let twin = link.clone();
+        let mut rover = Rover::new(link).with_config(client_config(speed));
+        rover.set_telemetry(Switch::On).unwrap();
+        let t0 = Instant::now();
+        rover
+            .set_peripheral(roverhat::Peripheral::Modi, Switch::On)
+            .unwrap();
+        // 500 ms of twin time is 25 ms here. The first command after it
+        // checks that the board is back, and turns telemetry on again.
+        thread::sleep(Duration::from_millis(40));
+        let r = rover.read_sensors().unwrap();
+        assert!(
+            t0.elapsed() < Duration::from_millis(400),
+            "{:?}",
+            t0.elapsed()
+        );
+        assert_eq!(rover.stats().resets_seen, 1);
+        assert!(r.tof_mm() > 0, "MODI on: the TOF reads");
+        assert_eq!(twin.view().telemetry, Switch::On);
+    }
+
+    #[test]
+    fn sim_options_take_the_link_flags() {
+        let link = LinkArgs {
+            tcp: Some("127.0.0.1:0".into()),
+            baud: Some(9600),
+            ..LinkArgs::default()
+        };
+        let a = sim_args(&link, &["--seed".into(), "7".into()]).unwrap();
+        assert_eq!(a.seed, 7);
+        assert_eq!(a.baud, Some(9600));
+        assert!(a.tcp.is_some());
+        let help = sim_args(&LinkArgs::default(), &["--help".into()]).unwrap_err();
+        assert!(!help.use_stderr());
+        assert!(help.render().to_string().contains("--arena"));
+    }
+}
