@@ -77,3 +77,6 @@ pub mod serve;
 pub mod signal;
 pub mod trace;
 pub mod twin;
+
+/// The firmware core the twin runs (its types appear in the twin's API).
+pub use roverhat_firmware as firmware;
