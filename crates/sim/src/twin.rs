@@ -31,7 +31,7 @@
 //! - [`Twin::view`] is a read-only picture for hosts: pose, throttles,
 //!   currents, LEDs, role, BLE state, telemetry, settings, counters.
 //! - With a trace configured, every event worth seeing goes to the
-//!   [`TraceWriter`](crate::trace::TraceWriter): frames received (id, or why
+//!   [`TraceWriter`]: frames received (id, or why
 //!   dropped: an observer accumulator sees the same bytes at the same times
 //!   as the firmware's), responses, motor changes, resets, LED changes, NVM
 //!   writes, BLE link changes and notifications, stick reports; the serve

@@ -285,3 +285,47 @@ fn run_serves_until_the_flag() {
     assert!(std::fs::symlink_metadata(&link).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn max_speed_runs_ahead_at_most_a_minute_past_the_host() {
+    use roverhat_sim::serve::{Server, MAX_IDLE_RUN_US};
+    // A connected BLE host with telemetry on: a deadline every second,
+    // forever. At --speed max a quiet UART host lets the twin run only up
+    // to a minute past its last activity (here: the start).
+    let a = args(&["--speed", "max", "--nvm", ":memory:", "--peripheral"]);
+    let mut s = Server::new(&a).unwrap();
+    s.twin_mut().host_connect().unwrap();
+    let start = std::time::Instant::now();
+    while !s.twin().host_connected() {
+        assert!(start.elapsed() < Duration::from_secs(5));
+        s.step().unwrap();
+    }
+    s.twin_mut().write_mailbox(&[1]).unwrap();
+    s.twin_mut().write_command(&[0x19, 0x00]).unwrap();
+    let start = std::time::Instant::now();
+    while start.elapsed() < Duration::from_millis(300) {
+        s.step().unwrap();
+    }
+    let now = s.twin().now();
+    assert!(now <= MAX_IDLE_RUN_US, "{now}");
+    assert!(now > MAX_IDLE_RUN_US - 1_100_000, "{now}");
+    let packets = s.twin().view().counters.telemetry_packets;
+    assert!((115..=120).contains(&packets), "{packets}");
+
+    // A UART command moves the limit on.
+    let pty = s.pty_path().unwrap();
+    let mut host = PtyHost::open(&pty);
+    host.discard();
+    host.send(&frame(0x0016, &[]));
+    let start = std::time::Instant::now();
+    while start.elapsed() < Duration::from_millis(300) {
+        s.step().unwrap();
+    }
+    let (_, r) = host.response(Duration::from_millis(10)).unwrap();
+    assert_eq!(r.code, ResponseCode::Success);
+    assert!(
+        s.twin().now() > now + MAX_IDLE_RUN_US / 2,
+        "{}",
+        s.twin().now()
+    );
+}
