@@ -105,3 +105,9 @@ pub use roverhat_protocol::{CommandId, ResponseCode};
 pub use stats::{Latency, LinkStats};
 pub use telemetry::TelemetryStream;
 pub use transport::Transport;
+
+/// The SDK examples of `docs/user-guide.md`, compiled as doc tests so the
+/// guide cannot drift from the API.
+#[cfg(doctest)]
+#[doc = include_str!("../../../docs/user-guide.md")]
+pub struct UserGuide;
