@@ -136,24 +136,7 @@ fn bump(c: &mut u32) {
     *c = c.saturating_add(1);
 }
 
-/// The throttle for stick value `v` with dead zone `dz` (D20): zero inside
-/// the dead zone, else `v * 100 / 32767` truncated toward zero, clamped.
-///
-/// ```
-/// use roverhat_firmware::stick_throttle;
-/// assert_eq!(stick_throttle(20, 20).get(), 0);
-/// assert_eq!(stick_throttle(-21, 20).get(), 0); // -2100 / 32767 truncates to 0
-/// assert_eq!(stick_throttle(16384, 20).get(), 50);
-/// assert_eq!(stick_throttle(-32768, 0).get(), -100);
-/// ```
-#[must_use]
-pub fn stick_throttle(v: i16, dead_zone: u16) -> Throttle {
-    let v = i32::from(v);
-    if v.unsigned_abs() <= u32::from(dead_zone) {
-        return Throttle::ZERO;
-    }
-    Throttle::saturating(i64::from(v * 100 / 32767))
-}
+pub use roverhat_protocol::command::stick_throttle;
 
 /// Sets motor `i` in `m` and disarms its timeout (D8: a new throttle
 /// replaces a pending timeout).

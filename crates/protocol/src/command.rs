@@ -198,6 +198,30 @@ impl Throttle {
     }
 }
 
+/// Full deflection of a game-controller stick axis (int16, D20).
+pub const STICK_FULL: i32 = 32767;
+
+/// A stick value to a throttle by D20: a value `v` with `|v| <= dead_zone`
+/// is 0, anything else `v * 100 / 32767`, truncated toward zero and clamped
+/// to -100..=100.
+///
+/// ```
+/// use roverhat_protocol::command::stick_throttle;
+/// assert_eq!(stick_throttle(20, 20).get(), 0);
+/// assert_eq!(stick_throttle(-21, 20).get(), 0); // -2100 / 32767 truncates to 0
+/// assert_eq!(stick_throttle(16_384, 20).get(), 50);
+/// assert_eq!(stick_throttle(-32_768, 0).get(), -100);
+/// ```
+#[must_use]
+pub fn stick_throttle(value: i16, dead_zone: u16) -> Throttle {
+    let v = i32::from(value);
+    if v.unsigned_abs() <= u32::from(dead_zone) {
+        return Throttle::ZERO;
+    }
+    // Integer division truncates toward zero, as D20 asks.
+    Throttle::saturating(i64::from(v * 100 / STICK_FULL))
+}
+
 /// A finite timeout in milliseconds, 1..=2^31-1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Millis(u32);

@@ -70,27 +70,7 @@ pub const DEFAULT_FIRST_HOLD: Duration = Duration::from_millis(600);
 /// Default hold after each auto-repeat of a drive key.
 pub const DEFAULT_REPEAT_HOLD: Duration = Duration::from_millis(150);
 
-/// The stick value of full deflection used by D20's scaling.
-pub const STICK_FULL: i32 = 32767;
-
-/// A stick value to a throttle by D20: `|v| <= dead_zone` is 0, otherwise
-/// `v * 100 / 32767` truncated toward zero and clamped to -100..=100.
-///
-/// ```
-/// use roverhat_tui::teleop::stick_throttle;
-/// assert_eq!(stick_throttle(20, 20).get(), 0);
-/// assert_eq!(stick_throttle(16_384, 20).get(), 50);
-/// assert_eq!(stick_throttle(-32_768, 20).get(), -100);
-/// ```
-#[must_use]
-pub fn stick_throttle(value: i16, dead_zone: u16) -> Throttle {
-    let v = i32::from(value);
-    if v.unsigned_abs() <= u32::from(dead_zone) {
-        return Throttle::ZERO;
-    }
-    // Rust's integer division truncates toward zero, as D20 asks.
-    Throttle::saturating(i64::from(v * 100 / STICK_FULL))
-}
+pub use roverhat_protocol::command::{stick_throttle, STICK_FULL};
 
 /// Arcade mixing: `forward` and `turn` (percent, turn right positive) to
 /// left and right side throttles.
