@@ -1,6 +1,8 @@
-//! Ctrl-C and SIGTERM as a flag, so long-running subcommands (`watch`,
-//! `ping`, `demo`) stop between two commands, put the board back as they
-//! found it, print their summary and exit 0.
+//! Ctrl-C, SIGTERM and SIGHUP as a flag, so long-running subcommands
+//! (`watch`, `ping`, `demo`, `dashboard`, `teleop`) stop between two
+//! commands, put the board back as they found it (motors stopped first),
+//! print their summary and exit 0. SIGHUP is the signal of a closed
+//! terminal window or a dropped SSH session.
 //!
 //! The handlers are installed on first use by [`install`]. A second Ctrl-C
 //! while the first is being handled ends the process at once with status
@@ -15,7 +17,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 
-use signal_hook::consts::{SIGINT, SIGTERM};
+use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 
 /// Exit status of a second Ctrl-C (128 + SIGINT).
 pub const FORCED_EXIT_STATUS: i32 = 130;
@@ -35,11 +37,12 @@ pub fn install() {
         );
         let _ = signal_hook::flag::register(SIGINT, Arc::clone(&flag));
         let _ = signal_hook::flag::register(SIGTERM, Arc::clone(&flag));
+        let _ = signal_hook::flag::register(SIGHUP, Arc::clone(&flag));
         flag
     });
 }
 
-/// Whether Ctrl-C or SIGTERM arrived since [`install`].
+/// Whether Ctrl-C, SIGTERM or SIGHUP arrived since [`install`].
 #[must_use]
 pub fn requested() -> bool {
     FLAG.get().is_some_and(|f| f.load(Ordering::Relaxed))

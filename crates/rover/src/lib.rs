@@ -16,6 +16,10 @@
 //! - [`sim`]: the digital twin as an in-process link (`--sim`) and
 //!   `rover sim`, which serves it on a pseudo-terminal or TCP;
 //! - [`demo`]: `rover demo`, a short unattended mission on the twin;
+//! - [`dashboard`] and [`teleop`]: the live dashboard and keyboard (or
+//!   game-controller) driving, built on [`session`] (the app loop wired to
+//!   a client, terminal-free), [`keys`] (terminal and scripted key input)
+//!   and [`drive`] (driving options, the full-screen loop, text frames);
 //! - [`output`]: how sensor values are printed, in text and JSON;
 //! - [`interrupt`]: Ctrl-C as a flag for the long-running subcommands.
 //!
@@ -58,16 +62,21 @@ use clap::{Parser, Subcommand};
 
 #[cfg(feature = "ble")]
 pub mod ble;
+pub mod dashboard;
 pub mod demo;
 pub mod device;
+pub mod drive;
 pub mod frame;
 pub mod hex;
 pub mod interrupt;
+pub mod keys;
 pub mod link;
 pub mod output;
 pub mod ping;
 pub mod ports;
+pub mod session;
 pub mod sim;
+pub mod teleop;
 pub mod vocab;
 pub mod watch;
 
@@ -327,6 +336,10 @@ pub enum TopCommand {
     Sim(sim::SimPassthrough),
     /// Drive a short mission on the in-process twin: to a wall, turn, back
     Demo(demo::DemoArgs),
+    /// Live charts of the sensors, link statistics and LEDs; drive while watching with --drive
+    Dashboard(dashboard::DashboardArgs),
+    /// Drive from the keyboard (or a game controller), with a dead-man refresh
+    Teleop(teleop::TeleopArgs),
     /// Bluetooth LE tools
     #[cfg(feature = "ble")]
     #[command(subcommand)]
@@ -407,6 +420,8 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
             }
             demo::run(args, json, con)
         }
+        TopCommand::Dashboard(args) => dashboard::run(args, link, json, con),
+        TopCommand::Teleop(args) => teleop::run(args, link, json, con),
         #[cfg(feature = "ble")]
         TopCommand::Ble(cmd) => ble::run(cmd, json, con),
         TopCommand::Frame(cmd) => {

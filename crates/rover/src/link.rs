@@ -191,7 +191,18 @@ impl LinkArgs {
     /// As [`LinkArgs::choice`]; then the SDK's error for a link that cannot
     /// be opened (port missing, permission, connection refused).
     pub fn open(&self) -> Result<Rover, Failure> {
+        self.open_watched().map(|(rover, _)| rover)
+    }
+
+    /// Opens the link as [`LinkArgs::open`] does, and also returns the
+    /// in-process twin when the link is `--sim`, so its state (LEDs, BLE
+    /// role, settings) can be shown beside what the client sees.
+    ///
+    /// # Errors
+    /// As [`LinkArgs::open`].
+    pub fn open_watched(&self) -> Result<(Rover, Option<TwinLink>), Failure> {
         let config = self.config();
+        let mut twin = None;
         let rover = match self.choice()? {
             LinkChoice::Serial { path, baud } => {
                 Rover::new(SerialTransport::builder(path).baud_rate(baud).open()?)
@@ -201,14 +212,16 @@ impl LinkArgs {
                     .connect_timeout(config.timeout.max(Duration::from_secs(2)))
                     .connect()?,
             ),
-            LinkChoice::Sim => Rover::new(
-                TwinLink::new(TwinConfig::default(), 1.0)
-                    .map_err(|e| Failure::Usage(format!("cannot start the twin: {e}")))?,
-            ),
+            LinkChoice::Sim => {
+                let link = TwinLink::new(TwinConfig::default(), 1.0)
+                    .map_err(|e| Failure::Usage(format!("cannot start the twin: {e}")))?;
+                twin = Some(link.clone());
+                Rover::new(link)
+            }
             #[cfg(feature = "ble")]
             LinkChoice::Ble(target) => Rover::over_ble(open_ble(&target)?),
         };
-        Ok(rover.with_config(config))
+        Ok((rover.with_config(config), twin))
     }
 
     /// The baud rate the wire runs at, when the link is a UART at a known

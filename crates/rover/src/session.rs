@@ -1,0 +1,694 @@
+//! The loop behind `rover dashboard` and `rover teleop`: a
+//! [`roverhat_tui::App`] wired to a [`Rover`].
+//!
+//! A [`Session`] owns the client and the app. Each [`Session::turn`]
+//!
+//! 1. polls the sensors with NOP when a reading is due (telemetry on, over
+//!    a UART link; the answers to drive commands carry readings too, D14);
+//! 2. hands the app the link statistics, the device facts (and, over the
+//!    in-process twin, its BLE role, LEDs and CSA gains);
+//! 3. waits for one input until the app's next wake-up (the teleop's drive
+//!    refresh, at most every 100 ms), the next sensor poll, or the
+//!    caller's redraw limit, whichever is first;
+//! 4. gives the input (or a tick) to the app and carries out its
+//!    [`Action`]s in order: every `Send` goes to the board through the
+//!    SDK, so a drive key becomes a Set All Motor Throttles (Finite)
+//!    (0x0014) with a short timeout, Space becomes Kill All Motors.
+//!
+//! The session never touches the terminal: the input comes through
+//! [`Input`](crate::keys::Input), and the caller draws [`Session::app`]
+//! wherever it likes. That is what lets the tests run it against the
+//! SDK's fake board or the twin with synthetic events.
+//!
+//! # Leaving
+//!
+//! [`Session::finish`] sends Kill All Motors (unless the last command that
+//! reached the board was one already) and then puts telemetry back as it
+//! was found. Dropping an unfinished session does the same, so a panic
+//! that unwinds through the loop still stops the motors while the link is
+//! there. A link error other than a timeout ends the session with exit
+//! status 3; timeouts and refused commands are counted and the loop goes
+//! on (the next refresh is on its way, and the board's own motor timeouts
+//! stop the rover if none arrives, D8, D21).
+//!
+//! ```
+//! use std::time::Duration;
+//! use roverhat::{testing::FakeDevice, Rover};
+//! use roverhat_tui::{App, Event, Key, Teleop};
+//! use rover_cli::keys::NoInput;
+//! use rover_cli::session::{Session, SessionConfig};
+//!
+//! # fn main() -> Result<(), rover_cli::Failure> {
+//! let device = FakeDevice::new();
+//! let app = App::new().with_teleop(Teleop::default());
+//! let mut s = Session::new(Rover::new(device.transport()), None, app, SessionConfig::teleop());
+//! s.begin()?;
+//! s.handle(Event::Key(Key::char('w')))?;
+//! assert_eq!(device.motors(), [50, 0, 50, 0]);
+//! s.turn(&mut NoInput, Duration::from_millis(10))?;
+//! s.finish()?;
+//! assert_eq!(device.motors(), [0; 4]);
+//! # Ok(())
+//! # }
+//! ```
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use roverhat::{Command, CsaGain, Error, LinkKind, Reading, Rover, Switch, Throttle, Timeout};
+use roverhat_sim::firmware::{Color, Role};
+use roverhat_tui::{Action, App, BleRole, DeviceInfo, Event, KeyCode, KeyKind, Rgb, Sample};
+use roverhat_tui::{LinkStats as TuiStats, Teleop, TeleopConfig};
+
+use crate::keys::Input;
+use crate::sim::TwinLink;
+use crate::{interrupt, Failure};
+
+/// How a session treats telemetry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TelemetryUse {
+    /// Turn it on for the session and put it back as found on exit
+    /// (`rover dashboard`).
+    Enable,
+    /// Leave it as it is; show readings when it happens to be on
+    /// (`rover teleop`).
+    Leave,
+}
+
+/// Settings of a [`Session`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SessionConfig {
+    /// How often to poll the sensors with NOP while telemetry is on
+    /// (`None`: only the readings that come back with drive commands).
+    pub poll: Option<Duration>,
+    /// Whether to turn telemetry on.
+    pub telemetry: TelemetryUse,
+    /// When set, the `e` key attaches a teleop with these settings
+    /// (driving enabled from inside the dashboard).
+    pub drive_on_key: Option<TeleopConfig>,
+}
+
+impl SessionConfig {
+    /// The dashboard's: telemetry on, sensors polled at 20 Hz, `e` enables
+    /// driving with the default teleop.
+    #[must_use]
+    pub fn dashboard() -> SessionConfig {
+        SessionConfig {
+            poll: Some(Duration::from_millis(50)),
+            telemetry: TelemetryUse::Enable,
+            drive_on_key: Some(TeleopConfig::default()),
+        }
+    }
+
+    /// The teleop's: telemetry left alone, no polling.
+    #[must_use]
+    pub fn teleop() -> SessionConfig {
+        SessionConfig {
+            poll: None,
+            telemetry: TelemetryUse::Leave,
+            drive_on_key: None,
+        }
+    }
+}
+
+/// Why a session ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    /// A quit key (q, Esc, Ctrl-C in raw mode), or the end of a key script.
+    Quit,
+    /// Ctrl-C, SIGTERM or SIGHUP arrived as a signal.
+    Signal,
+    /// The input went away (the terminal was lost).
+    InputLost,
+}
+
+/// What [`Session::turn`] says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Keep going.
+    Continue,
+    /// Stop: call [`Session::finish`].
+    End(Ended),
+}
+
+/// One command the session sent, for logs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sent {
+    /// When, since the session started.
+    pub at: Duration,
+    /// The command.
+    pub command: Command,
+    /// `None` when the board answered `SUCCESS`, else the error.
+    pub error: Option<String>,
+}
+
+/// The throttles last commanded, with the board's timeouts applied
+/// (D8): what the motors should be doing by what was sent.
+///
+/// ```
+/// use std::time::Duration;
+/// use roverhat::{Command, Millis, Throttle, TimedThrottle, Timeout};
+/// use rover_cli::session::Commanded;
+///
+/// let mut c = Commanded::default();
+/// let t = TimedThrottle::new(Throttle::new(40)?, Timeout::After(Millis::new(250)?));
+/// c.apply(Duration::ZERO, &Command::SetAllFinite([t; 4]));
+/// assert_eq!(c.at(Duration::from_millis(249))[0].get(), 40);
+/// assert_eq!(c.at(Duration::from_millis(250))[0].get(), 0);
+/// # Ok::<(), roverhat::protocol::Error>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Commanded {
+    throttle: [Throttle; 4],
+    expires: [Option<Duration>; 4],
+}
+
+impl Default for Commanded {
+    fn default() -> Self {
+        Commanded {
+            throttle: [Throttle::ZERO; 4],
+            expires: [None; 4],
+        }
+    }
+}
+
+impl Commanded {
+    /// Takes `command`, answered `SUCCESS` at `now`, into account.
+    pub fn apply(&mut self, now: Duration, command: &Command) {
+        let mut set = |i: usize, t: Throttle, until: Option<Duration>| {
+            if let (Some(slot), Some(e)) = (self.throttle.get_mut(i), self.expires.get_mut(i)) {
+                (*slot, *e) = (t, until);
+            }
+        };
+        match *command {
+            Command::SetMotor1(t) => set(0, t, None),
+            Command::SetMotor2(t) => set(1, t, None),
+            Command::SetMotor3(t) => set(2, t, None),
+            Command::SetMotor4(t) => set(3, t, None),
+            Command::SetMotors12([a, b]) => {
+                set(0, a, None);
+                set(1, b, None);
+            }
+            Command::SetMotors34([a, b]) => {
+                set(2, a, None);
+                set(3, b, None);
+            }
+            Command::SetAll(ts) => {
+                for (i, t) in ts.into_iter().enumerate() {
+                    set(i, t, None);
+                }
+            }
+            Command::SetAllFinite(ms) => {
+                for (i, m) in ms.into_iter().enumerate() {
+                    match m.timeout {
+                        Timeout::Unchanged => {}
+                        Timeout::Forever => set(i, m.throttle, None),
+                        Timeout::After(ms) => set(
+                            i,
+                            m.throttle,
+                            Some(now + Duration::from_millis(u64::from(ms.get()))),
+                        ),
+                    }
+                }
+            }
+            // A reset stops every motor too (D12).
+            Command::KillAll
+            | Command::SystemReset
+            | Command::SetPeripheralState { .. }
+            | Command::SetCsaGains(_) => *self = Commanded::default(),
+            Command::Nop | Command::SetDeadZones(_) | Command::ControlTelemetry(_) => {}
+        }
+    }
+
+    /// The throttles at `now`, timeouts run out.
+    #[must_use]
+    pub fn at(&mut self, now: Duration) -> [Throttle; 4] {
+        for (t, e) in self.throttle.iter_mut().zip(self.expires.iter_mut()) {
+            if e.is_some_and(|e| now >= e) {
+                (*t, *e) = (Throttle::ZERO, None);
+            }
+        }
+        self.throttle
+    }
+}
+
+/// Answers per second over the last two seconds.
+#[derive(Debug, Clone, Default)]
+struct RateMeter {
+    points: VecDeque<(Duration, u64)>,
+}
+
+impl RateMeter {
+    const SPAN: Duration = Duration::from_secs(2);
+
+    fn push(&mut self, now: Duration, total: u64) -> f64 {
+        self.points.push_back((now, total));
+        while self
+            .points
+            .front()
+            .is_some_and(|(t, _)| now.saturating_sub(*t) > Self::SPAN)
+        {
+            self.points.pop_front();
+        }
+        match (self.points.front(), self.points.back()) {
+            (Some((t0, n0)), Some((t1, n1))) if t1 > t0 => {
+                #[allow(clippy::cast_precision_loss)]
+                let n = n1.saturating_sub(*n0) as f64;
+                n / (*t1 - *t0).as_secs_f64()
+            }
+            _ => 0.0,
+        }
+    }
+}
+
+/// An error after which the link cannot be used: anything of the link
+/// group (exit 3) except a command that went unanswered.
+#[must_use]
+pub fn is_fatal(e: &Error) -> bool {
+    e.exit_code() == roverhat::exit::TRANSPORT && !matches!(e, Error::NoResponse { .. })
+}
+
+fn rgb(c: Color) -> Rgb {
+    match c {
+        Color::Off => Rgb::OFF,
+        Color::Blue => Rgb::BLUE,
+        Color::Green => Rgb::GREEN,
+        Color::Cyan => Rgb::CYAN,
+    }
+}
+
+/// The dashboard wired to a client; see the [module docs](self).
+pub struct Session {
+    rover: Rover,
+    twin: Option<TwinLink>,
+    app: App,
+    config: SessionConfig,
+    start: Instant,
+    commanded: Commanded,
+    gains: [CsaGain; 4],
+    next_poll: Duration,
+    telemetry_on: bool,
+    telemetry_at_start: Option<bool>,
+    rate: RateMeter,
+    log: Vec<Sent>,
+    sent: u64,
+    failed: u64,
+    last_error: Option<String>,
+    /// The last command that reached the board was Kill All Motors.
+    stopped: bool,
+    finished: bool,
+    #[cfg(feature = "gamepad")]
+    gamepad: Option<roverhat_tui::gamepad::Gamepad>,
+}
+
+impl std::fmt::Debug for Session {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Session")
+            .field("rover", &self.rover)
+            .field("config", &self.config)
+            .field("sent", &self.sent)
+            .field("failed", &self.failed)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Session {
+    /// A session of `app` over `rover`; `twin` is the in-process twin
+    /// behind `rover`, if it is one (for the role, LEDs and gains).
+    #[must_use]
+    pub fn new(rover: Rover, twin: Option<TwinLink>, app: App, config: SessionConfig) -> Session {
+        Session {
+            rover,
+            twin,
+            app,
+            config,
+            start: Instant::now(),
+            commanded: Commanded::default(),
+            gains: [CsaGain::default(); 4],
+            next_poll: Duration::ZERO,
+            telemetry_on: false,
+            telemetry_at_start: None,
+            rate: RateMeter::default(),
+            log: Vec::new(),
+            sent: 0,
+            failed: 0,
+            last_error: None,
+            stopped: false,
+            finished: false,
+            #[cfg(feature = "gamepad")]
+            gamepad: None,
+        }
+    }
+
+    /// Reads game-controller input from `pad` as well (cargo feature
+    /// `gamepad`).
+    #[cfg(feature = "gamepad")]
+    #[must_use]
+    pub fn with_gamepad(mut self, pad: roverhat_tui::gamepad::Gamepad) -> Session {
+        self.gamepad = Some(pad);
+        self
+    }
+
+    /// The app, to draw it.
+    #[must_use]
+    pub fn app(&self) -> &App {
+        &self.app
+    }
+
+    /// The client.
+    #[must_use]
+    pub fn rover(&self) -> &Rover {
+        &self.rover
+    }
+
+    /// Time since the session started.
+    #[must_use]
+    pub fn elapsed(&self) -> Duration {
+        self.start.elapsed()
+    }
+
+    /// Whether the `e` key would enable driving now (the dashboard shows
+    /// the key while it does).
+    #[must_use]
+    pub fn can_enable_driving(&self) -> bool {
+        self.config.drive_on_key.is_some() && self.app.teleop().is_none() && !self.finished
+    }
+
+    /// Whether telemetry was off when the session began (so it is turned
+    /// off again on exit); `None` before [`Session::begin`] or when the
+    /// session leaves telemetry alone.
+    #[must_use]
+    pub fn telemetry_was_off(&self) -> Option<bool> {
+        match self.config.telemetry {
+            TelemetryUse::Enable => self.telemetry_at_start.map(|on| !on),
+            TelemetryUse::Leave => None,
+        }
+    }
+
+    /// Commands sent so far and how many of them failed.
+    #[must_use]
+    pub fn counts(&self) -> (u64, u64) {
+        (self.sent, self.failed)
+    }
+
+    /// The last error a command met, if any.
+    #[must_use]
+    pub fn last_error(&self) -> Option<&str> {
+        self.last_error.as_deref()
+    }
+
+    /// The commands sent since the last call, oldest first.
+    pub fn take_log(&mut self) -> Vec<Sent> {
+        std::mem::take(&mut self.log)
+    }
+
+    /// Finds out whether telemetry is on, and turns it on when the
+    /// session uses it.
+    ///
+    /// # Errors
+    /// The SDK's error when the board does not answer.
+    pub fn begin(&mut self) -> Result<(), Failure> {
+        let on = match self.rover.link_kind() {
+            // A NOP's answer tells: all zero while telemetry is off (D14).
+            LinkKind::Stream => {
+                let r = self.rover.read_sensors()?;
+                self.take_reading(self.start.elapsed(), &r);
+                !r.is_blank()
+            }
+            // A fresh BLE link always starts with telemetry off.
+            LinkKind::Ble => false,
+        };
+        self.telemetry_on = on;
+        self.telemetry_at_start = Some(on);
+        if self.config.telemetry == TelemetryUse::Enable && !on {
+            self.send(Command::ControlTelemetry(Switch::On))?;
+        }
+        self.refresh_view();
+        Ok(())
+    }
+
+    /// One round of the loop (see the [module docs](self)): waits at most
+    /// `max_wait` for input.
+    ///
+    /// # Errors
+    /// A link error after which the link cannot be used (exit 3).
+    pub fn turn(&mut self, input: &mut dyn Input, max_wait: Duration) -> Result<Flow, Failure> {
+        if interrupt::requested() {
+            return Ok(Flow::End(Ended::Signal));
+        }
+        self.poll_if_due()?;
+        self.refresh_view();
+        #[cfg(feature = "gamepad")]
+        {
+            let events = self.gamepad.as_mut().map(|p| p.poll()).unwrap_or_default();
+            for ev in events {
+                if let Flow::End(why) = self.handle(ev)? {
+                    return Ok(Flow::End(why));
+                }
+            }
+        }
+        let now = self.start.elapsed();
+        let mut due = now + max_wait;
+        if let Some(w) = self.app.next_wakeup() {
+            due = due.min(w);
+        }
+        if self.polling() {
+            due = due.min(self.next_poll);
+        }
+        #[allow(unused_mut)]
+        let mut wait = due.saturating_sub(now);
+        #[cfg(feature = "gamepad")]
+        if self.gamepad.is_some() {
+            wait = wait.min(Duration::from_millis(20));
+        }
+        let event = match input.next_event(wait) {
+            Ok(e) => e.unwrap_or(Event::Tick),
+            Err(_) => return Ok(Flow::End(Ended::InputLost)),
+        };
+        if interrupt::requested() {
+            return Ok(Flow::End(Ended::Signal));
+        }
+        self.handle(event)
+    }
+
+    /// Hands one input to the app now and carries out what it asks.
+    ///
+    /// # Errors
+    /// As [`Session::turn`].
+    pub fn handle(&mut self, event: Event) -> Result<Flow, Failure> {
+        if self.finished {
+            return Ok(Flow::End(Ended::Quit));
+        }
+        if let Event::Key(k) = event {
+            let enable = k.code == KeyCode::Char('e')
+                && k.kind != KeyKind::Release
+                && !k.has_command_modifier();
+            if enable && self.can_enable_driving() {
+                if let Some(cfg) = self.config.drive_on_key {
+                    let teleop = Teleop::new(cfg).unwrap_or_default();
+                    self.app = std::mem::take(&mut self.app).with_teleop(teleop);
+                }
+                return self.handle(Event::Tick);
+            }
+        }
+        let now = self.start.elapsed();
+        for action in self.app.handle_event(now, event) {
+            match action {
+                Action::Send(cmd) => self.send(cmd)?,
+                Action::Quit => return Ok(Flow::End(Ended::Quit)),
+            }
+        }
+        Ok(Flow::Continue)
+    }
+
+    /// Stops the motors (Kill All Motors, unless the last command that
+    /// reached the board was one), then puts telemetry back as it was
+    /// found. Safe to call more than once.
+    ///
+    /// # Errors
+    /// A link error from either step; both are tried.
+    pub fn finish(&mut self) -> Result<(), Failure> {
+        if self.finished {
+            return Ok(());
+        }
+        let kill = self.app.shutdown();
+        self.finished = true;
+        let mut first_error = None;
+        if !self.stopped {
+            if let Err(e) = self.send_now(kill) {
+                first_error = Some(e);
+            }
+        }
+        if self.config.telemetry == TelemetryUse::Enable {
+            if let Some(was) = self.telemetry_at_start {
+                if was != self.telemetry_on {
+                    if let Err(e) = self.send_now(Command::ControlTelemetry(Switch::from(was))) {
+                        first_error.get_or_insert(e);
+                    }
+                }
+            }
+        }
+        match first_error {
+            Some(e) => Err(Failure::Sdk(e)),
+            None => Ok(()),
+        }
+    }
+
+    fn polling(&self) -> bool {
+        self.config.poll.is_some()
+            && self.telemetry_on
+            && self.rover.link_kind() == LinkKind::Stream
+    }
+
+    fn poll_if_due(&mut self) -> Result<(), Failure> {
+        let now = self.start.elapsed();
+        if !self.polling() || now < self.next_poll {
+            return Ok(());
+        }
+        self.send(Command::Nop)
+    }
+
+    /// Sends `cmd`, recording it; only errors that end the link are
+    /// returned.
+    fn send(&mut self, cmd: Command) -> Result<(), Failure> {
+        match self.send_now(cmd) {
+            Ok(()) => Ok(()),
+            Err(e) if is_fatal(&e) => Err(Failure::Sdk(e)),
+            Err(_) => Ok(()),
+        }
+    }
+
+    fn send_now(&mut self, cmd: Command) -> Result<(), Error> {
+        let at = self.start.elapsed();
+        self.sent += 1;
+        if let Some(period) = self.config.poll {
+            // Any answer carries a reading: the next poll is one period on.
+            self.next_poll = at + period;
+        }
+        let result = self.rover.send(cmd);
+        let now = self.start.elapsed();
+        match &result {
+            Ok(reply) => {
+                self.commanded.apply(now, &cmd);
+                self.stopped = matches!(cmd, Command::KillAll);
+                if let Command::ControlTelemetry(s) = cmd {
+                    self.telemetry_on = s.is_on();
+                }
+                if let Some(r) = reply.reading {
+                    self.take_reading(now, &r);
+                }
+            }
+            Err(e) => {
+                self.failed += 1;
+                self.last_error = Some(e.to_string());
+                if matches!(cmd, Command::ControlTelemetry(_)) {
+                    // The app flipped its flag on the key; show the truth.
+                    self.refresh_view();
+                }
+            }
+        }
+        self.log.push(Sent {
+            at,
+            command: cmd,
+            error: result.as_ref().err().map(ToString::to_string),
+        });
+        result.map(|_| ())
+    }
+
+    fn take_reading(&mut self, now: Duration, r: &Reading) {
+        if r.is_blank() {
+            return;
+        }
+        let throttle = self.commanded.at(now);
+        self.app
+            .push_sample(now, Sample::from_sensors(&r.raw, self.gains, throttle));
+    }
+
+    fn refresh_view(&mut self) {
+        let now = self.start.elapsed();
+        let stats = self.rover.stats();
+        let per_sec = self.rate.push(now, stats.responses);
+        self.app.set_link_stats(TuiStats {
+            commands_per_sec: per_sec,
+            latency_p50: stats.latency.p50(),
+            latency_p99: stats.latency.p99(),
+            timeouts: stats.timeouts,
+            crc_drops: stats.crc_drops,
+            resets: stats.resets_seen,
+        });
+        let mut info = DeviceInfo {
+            transport: self.rover.link_name(),
+            telemetry: self.telemetry_on,
+            role: None,
+            leds: None,
+        };
+        if let Some(twin) = &self.twin {
+            let view = twin.view();
+            info.role = Some(match view.role {
+                Role::Central => BleRole::Central,
+                Role::Peripheral => BleRole::Peripheral,
+            });
+            info.leds = Some(view.leds.0.map(rgb));
+            self.gains = view.settings.gains;
+        }
+        self.app.set_device_info(info);
+    }
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        // An early return or a panic unwinding through the loop: stop the
+        // motors while the link is still there.
+        let _ = self.finish();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use roverhat::{Millis, TimedThrottle};
+
+    fn ms(v: u64) -> Duration {
+        Duration::from_millis(v)
+    }
+
+    #[test]
+    fn commanded_follows_every_throttle_command() {
+        let mut c = Commanded::default();
+        let t = |p| Throttle::new(p).unwrap();
+        c.apply(ms(0), &Command::SetMotors12([t(10), t(-20)]));
+        c.apply(ms(0), &Command::SetMotor4(t(40)));
+        assert_eq!(c.at(ms(0)).map(Throttle::get), [10, -20, 0, 40]);
+        let after = |v| Timeout::After(Millis::new(v).unwrap());
+        c.apply(
+            ms(100),
+            &Command::SetAllFinite([
+                TimedThrottle::UNCHANGED,
+                TimedThrottle::new(t(60), after(50)),
+                TimedThrottle::new(t(70), Timeout::Forever),
+                TimedThrottle::new(t(-5), after(500)),
+            ]),
+        );
+        assert_eq!(c.at(ms(120)).map(Throttle::get), [10, 60, 70, -5]);
+        assert_eq!(c.at(ms(150)).map(Throttle::get), [10, 0, 70, -5]);
+        assert_eq!(c.at(ms(600)).map(Throttle::get), [10, 0, 70, 0]);
+        c.apply(ms(600), &Command::Nop);
+        assert_eq!(c.at(ms(600)).map(Throttle::get), [10, 0, 70, 0]);
+        c.apply(ms(600), &Command::KillAll);
+        assert_eq!(c.at(ms(600)), [Throttle::ZERO; 4]);
+        c.apply(ms(600), &Command::SetAll([t(1), t(2), t(3), t(4)]));
+        c.apply(ms(600), &Command::SetMotors34([t(-3), t(-4)]));
+        c.apply(ms(600), &Command::SetMotor1(t(9)));
+        assert_eq!(c.at(ms(601)).map(Throttle::get), [9, 2, -3, -4]);
+    }
+
+    #[test]
+    fn rate_meter_counts_answers_per_second() {
+        let mut r = RateMeter::default();
+        assert_eq!(r.push(ms(0), 0), 0.0);
+        assert_eq!(r.push(ms(500), 10), 20.0);
+        assert_eq!(r.push(ms(1000), 20), 20.0);
+        // Old points leave the window.
+        assert_eq!(r.push(ms(5000), 20), 0.0);
+    }
+}
