@@ -1,6 +1,6 @@
 //! `rover demo`: the digital twin drives a short mission, unattended.
 //!
-//! The twin runs in-process ([`crate::sim::TwinLink`]), faster than real
+//! The twin runs in-process ([`roverhat::sim::SimHandle`]), faster than real
 //! time (`--speed`, 4 by default), and the mission talks to it only
 //! through the SDK, as a program would talk to a board:
 //!
@@ -27,13 +27,13 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use clap::Args;
+use roverhat::sim::{SimHandle, TwinConfig, TwinView};
 use roverhat::{Error, Peripheral, Reading, Rover, Switch, Throttle, TimedThrottle, Timeout};
 use roverhat_protocol::units;
-use roverhat_sim::twin::{TwinConfig, TwinView};
 use serde_json::json;
 
 use crate::output::decimal_value;
-use crate::sim::{client_config, TwinLink};
+use crate::sim::client_config;
 use crate::{interrupt, Console, Exit, Failure};
 
 /// Arguments of `rover demo`.
@@ -101,7 +101,7 @@ pub struct Summary {
 
 struct Mission<'c, 'o> {
     rover: Rover,
-    twin: TwinLink,
+    twin: SimHandle,
     speed: f64,
     con: &'c mut Console<'o>,
     quiet: bool,
@@ -383,13 +383,12 @@ impl Mission<'_, '_> {
 
 /// `rover demo`.
 pub fn run(args: &DemoArgs, json: bool, con: &mut Console<'_>) -> Exit {
-    let link = match TwinLink::new(TwinConfig::default().with_seed(args.seed), args.speed) {
-        Ok(l) => l,
+    let twin = match crate::sim::open(TwinConfig::default().with_seed(args.seed), args.speed) {
+        Ok(t) => t,
         Err(e) => return con.fail(&Failure::Usage(format!("cannot start the twin: {e}"))),
     };
     interrupt::install();
-    let twin = link.clone();
-    let rover = Rover::new(link).with_config(client_config(args.speed));
+    let rover = Rover::new(twin.transport()).with_config(client_config(args.speed));
     let start_us = twin.view().t_us;
     let wall = Instant::now();
     let mut m = Mission {

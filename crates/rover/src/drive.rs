@@ -153,7 +153,7 @@ pub fn render(app: &App, hint: bool, area: Rect, buf: &mut Buffer) {
         app.render(main, buf);
         Line::from(vec![
             Span::raw("e").bold().cyan(),
-            Span::raw(" enable driving (tank: W/S left, ↑/↓ right; m arcade)"),
+            Span::raw(" enable driving (teleop keys)"),
         ])
         .render(last, buf);
     } else {

@@ -32,9 +32,8 @@ use roverhat::transport::serial::DEFAULT_BAUD;
 use roverhat::transport::{SerialTransport, TcpTransport};
 use roverhat::{Config, Rover};
 
-use roverhat_sim::twin::TwinConfig;
+use roverhat::sim::{SimHandle, TwinConfig};
 
-use crate::sim::TwinLink;
 use crate::{ports, Failure};
 
 /// The flags that choose a link, shared by every device command.
@@ -200,7 +199,7 @@ impl LinkArgs {
     ///
     /// # Errors
     /// As [`LinkArgs::open`].
-    pub fn open_watched(&self) -> Result<(Rover, Option<TwinLink>), Failure> {
+    pub fn open_watched(&self) -> Result<(Rover, Option<SimHandle>), Failure> {
         let config = self.config();
         let mut twin = None;
         let rover = match self.choice()? {
@@ -213,10 +212,11 @@ impl LinkArgs {
                     .connect()?,
             ),
             LinkChoice::Sim => {
-                let link = TwinLink::new(TwinConfig::default(), 1.0)
+                let handle = crate::sim::open(TwinConfig::default(), 1.0)
                     .map_err(|e| Failure::Usage(format!("cannot start the twin: {e}")))?;
-                twin = Some(link.clone());
-                Rover::new(link)
+                let rover = Rover::new(handle.transport());
+                twin = Some(handle);
+                rover
             }
             #[cfg(feature = "ble")]
             LinkChoice::Ble(target) => Rover::over_ble(open_ble(&target)?),

@@ -16,7 +16,7 @@
 //!    (0x0014) with a short timeout, Space becomes Kill All Motors.
 //!
 //! The session never touches the terminal: the input comes through
-//! [`Input`](crate::keys::Input), and the caller draws [`Session::app`]
+//! [`Input`], and the caller draws [`Session::app`]
 //! wherever it likes. That is what lets the tests run it against the
 //! SDK's fake board or the twin with synthetic events.
 //!
@@ -55,13 +55,12 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+use roverhat::sim::{Color, Role, SimHandle};
 use roverhat::{Command, CsaGain, Error, LinkKind, Reading, Rover, Switch, Throttle, Timeout};
-use roverhat_sim::firmware::{Color, Role};
 use roverhat_tui::{Action, App, BleRole, DeviceInfo, Event, KeyCode, KeyKind, Rgb, Sample};
 use roverhat_tui::{LinkStats as TuiStats, Teleop, TeleopConfig};
 
 use crate::keys::Input;
-use crate::sim::TwinLink;
 use crate::{interrupt, Failure};
 
 /// How a session treats telemetry.
@@ -280,7 +279,7 @@ fn rgb(c: Color) -> Rgb {
 /// The dashboard wired to a client; see the [module docs](self).
 pub struct Session {
     rover: Rover,
-    twin: Option<TwinLink>,
+    twin: Option<SimHandle>,
     app: App,
     config: SessionConfig,
     start: Instant,
@@ -316,7 +315,7 @@ impl Session {
     /// A session of `app` over `rover`; `twin` is the in-process twin
     /// behind `rover`, if it is one (for the role, LEDs and gains).
     #[must_use]
-    pub fn new(rover: Rover, twin: Option<TwinLink>, app: App, config: SessionConfig) -> Session {
+    pub fn new(rover: Rover, twin: Option<SimHandle>, app: App, config: SessionConfig) -> Session {
         Session {
             rover,
             twin,

@@ -2,14 +2,12 @@
 //! as the link of any device command) and `rover sim` (the twin served on
 //! a pseudo-terminal or TCP for other programs).
 //!
-//! [`TwinLink`] is the in-process link: a [`Transport`] over a
-//! [`Twin`] that runs the twin in step with the wall clock, `speed` times
-//! as fast. Virtual time is `speed` times the wall time since the link was
-//! made; every call first brings the twin up to that time (the twin is
-//! deterministic and nothing else feeds it, so catching up lazily is the
-//! same as running it continuously), then feeds or collects bytes. The
-//! device answers within 1 ms of virtual time (D23), so a command's round
-//! trip is a fraction of a millisecond of wall time.
+//! The in-process link is the SDK's own [`roverhat::sim`]: a
+//! [`SimHandle`] runs the twin in step with the wall clock (`speed` times
+//! as fast), and its [`transport`](SimHandle::transport) is the board's
+//! UART. `--sim` opens a fresh twin at real time ([`open`]); `rover demo`
+//! runs one faster. The device answers within 1 ms of virtual time (D23),
+//! so a command's round trip is a fraction of a millisecond of wall time.
 //!
 //! A client over a faster-than-real-time twin must wait out resets in
 //! virtual time too: [`client_config`] scales the SDK's reset and busy
@@ -17,13 +15,12 @@
 //!
 //! ```
 //! use roverhat::Rover;
-//! use rover_cli::sim::{client_config, TwinLink};
-//! use roverhat_sim::twin::TwinConfig;
+//! use rover_cli::sim::client_config;
+//! use roverhat::sim::{SimHandle, TwinConfig};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! let link = TwinLink::new(TwinConfig::default(), 4.0)?;
-//! let twin = link.clone();
-//! let mut rover = Rover::new(link).with_config(client_config(4.0));
+//! let twin = SimHandle::new(TwinConfig::default())?.with_speed(4.0);
+//! let mut rover = Rover::new(twin.transport()).with_config(client_config(4.0));
 //! rover.set_all([roverhat::Throttle::new(50)?; 4])?;
 //! assert_eq!(twin.view().throttles, [50; 4]);
 //! rover.kill()?;
@@ -31,167 +28,24 @@
 //! # }
 //! ```
 
-use std::collections::VecDeque;
 use std::ffi::OsString;
-use std::io;
-use std::sync::{Arc, Mutex, MutexGuard};
-use std::thread;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use clap::{Args, Parser};
-use roverhat::transport::Transport;
+use roverhat::sim::{SimHandle, TwinConfig, TwinError};
 use roverhat::Config;
 use roverhat_sim::cli::SimArgs;
-use roverhat_sim::twin::{Twin, TwinConfig, TwinError, TwinView};
 
 use crate::link::LinkArgs;
 use crate::{Console, Exit, Failure};
 
-/// Longest sleep inside a read, so the twin is looked at often.
-const SLICE: Duration = Duration::from_millis(1);
-
-struct Shared {
-    twin: Twin,
-    epoch: Instant,
-    /// Virtual time of the twin at `epoch`, µs.
-    base_us: u64,
-    speed: f64,
-    pending: VecDeque<u8>,
-}
-
-impl Shared {
-    /// Virtual time now, µs.
-    fn virtual_now(&self) -> u64 {
-        let wall = self.epoch.elapsed().as_secs_f64();
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let us = (wall * self.speed * 1e6) as u64;
-        self.base_us.saturating_add(us)
-    }
-
-    /// Brings the twin up to now and collects what it sent.
-    fn catch_up(&mut self) -> u64 {
-        let t = self.virtual_now();
-        self.twin.advance_to(t);
-        self.pending.extend(self.twin.take_uart_output());
-        t
-    }
-}
-
-/// The twin as an in-process UART link; clones share one twin. See the
-/// [module docs](self).
-#[derive(Clone)]
-pub struct TwinLink {
-    shared: Arc<Mutex<Shared>>,
-}
-
-impl std::fmt::Debug for TwinLink {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TwinLink").finish_non_exhaustive()
-    }
-}
-
-impl TwinLink {
-    /// A fresh twin from `config`, run `speed` times as fast as the wall
-    /// clock (1.0 for real time; values below 0.001 count as 0.001).
-    ///
-    /// # Errors
-    /// [`TwinError`] if the twin cannot be built.
-    pub fn new(config: TwinConfig, speed: f64) -> Result<TwinLink, TwinError> {
-        let twin = Twin::new(config)?;
-        let base_us = twin.now();
-        Ok(TwinLink {
-            shared: Arc::new(Mutex::new(Shared {
-                twin,
-                epoch: Instant::now(),
-                base_us,
-                speed: if speed.is_finite() {
-                    speed.max(0.001)
-                } else {
-                    1.0
-                },
-                pending: VecDeque::new(),
-            })),
-        })
-    }
-
-    fn lock(&self) -> MutexGuard<'_, Shared> {
-        self.shared
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-    }
-
-    /// The twin's state now (pose, throttles, true currents, ...).
-    #[must_use]
-    pub fn view(&self) -> TwinView {
-        let mut s = self.lock();
-        s.catch_up();
-        s.twin.view()
-    }
-
-    /// The speed factor.
-    #[must_use]
-    pub fn speed(&self) -> f64 {
-        self.lock().speed
-    }
-
-    /// Runs `f` on the twin, brought up to now.
-    pub fn with_twin<R>(&self, f: impl FnOnce(&mut Twin) -> R) -> R {
-        let mut s = self.lock();
-        s.catch_up();
-        f(&mut s.twin)
-    }
-}
-
-impl Transport for TwinLink {
-    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
-        let mut s = self.lock();
-        let t = s.catch_up();
-        s.twin.uart_input(t, bytes);
-        let out = s.twin.take_uart_output();
-        s.pending.extend(out);
-        Ok(())
-    }
-
-    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
-        if buf.is_empty() {
-            return Ok(0);
-        }
-        loop {
-            {
-                let mut s = self.lock();
-                s.catch_up();
-                if !s.pending.is_empty() {
-                    let n = buf.len().min(s.pending.len());
-                    for (slot, b) in buf.iter_mut().zip(s.pending.drain(..n)) {
-                        *slot = b;
-                    }
-                    return Ok(n);
-                }
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(0);
-            }
-            thread::sleep(deadline.saturating_duration_since(now).min(SLICE));
-        }
-    }
-
-    fn discard_input(&mut self) -> io::Result<usize> {
-        let mut s = self.lock();
-        s.catch_up();
-        let n = s.pending.len();
-        s.pending.clear();
-        Ok(n)
-    }
-
-    fn describe(&self) -> String {
-        let speed = self.lock().speed;
-        if (speed - 1.0).abs() < f64::EPSILON {
-            String::from("in-process twin")
-        } else {
-            format!("in-process twin (x{speed})")
-        }
-    }
+/// A fresh twin (a new board in a 3 m x 2 m arena) from `config`, run
+/// `speed` times as fast as the wall clock.
+///
+/// # Errors
+/// [`TwinError`] if the twin cannot be built.
+pub fn open(config: TwinConfig, speed: f64) -> Result<SimHandle, TwinError> {
+    SimHandle::new(config).map(|h| h.with_speed(speed))
 }
 
 /// The SDK settings for a twin running `speed` times as fast: the reset
@@ -302,12 +156,13 @@ pub fn serve(args: &SimPassthrough, link: &LinkArgs, con: &mut Console<'_>) -> E
 mod tests {
     use super::*;
     use roverhat::{Rover, Switch, Throttle};
+    use std::thread;
+    use std::time::Instant;
 
     #[test]
     fn commands_reach_the_twin() {
-        let link = TwinLink::new(TwinConfig::default(), 1.0).unwrap();
-        let twin = link.clone();
-        let mut rover = Rover::new(link);
+        let twin = open(TwinConfig::default(), 1.0).unwrap();
+        let mut rover = Rover::new(twin.transport());
         rover.set_all([Throttle::new(40).unwrap(); 4]).unwrap();
         assert_eq!(twin.view().throttles, [40; 4]);
         rover.set_telemetry(Switch::On).unwrap();
@@ -325,9 +180,8 @@ mod tests {
     #[test]
     fn fast_twin_waits_out_resets_in_virtual_time() {
         let speed = 20.0;
-        let link = TwinLink::new(TwinConfig::default(), speed).unwrap();
-        let twin = link.clone();
-        let mut rover = Rover::new(link).with_config(client_config(speed));
+        let twin = open(TwinConfig::default(), speed).unwrap();
+        let mut rover = Rover::new(twin.transport()).with_config(client_config(speed));
         rover.set_telemetry(Switch::On).unwrap();
         let t0 = Instant::now();
         rover

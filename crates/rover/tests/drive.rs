@@ -356,7 +356,7 @@ fn teleop_script_against_the_fake_board_and_the_twin() {
     let stdout = String::from_utf8(out.stdout).unwrap();
     assert_eq!(out.status.code(), Some(0));
     assert!(stdout.contains("drive 50 0 50 0"), "{stdout}");
-    assert!(stdout.contains("on in-process twin"), "{stdout}");
+    assert!(stdout.contains("on twin (UART"), "{stdout}");
 }
 
 #[test]
@@ -373,7 +373,7 @@ fn dashboard_text_frames_and_the_terminal_requirement() {
     assert_eq!(frame.len(), 25, "24 lines and a blank one: {stdout}");
     for needle in [
         "roverhat dashboard",
-        "in-process twin",
+        "twin (UART, 1x)",
         "telemetry on",
         "accel (g)",
         "gyro (dps)",

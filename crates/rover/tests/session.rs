@@ -6,15 +6,14 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
 
+use roverhat::sim::{SimHandle, TwinConfig};
 use roverhat::testing::FakeDevice;
 use roverhat::{Command, CommandId, Rover, Throttle, Timeout};
 use roverhat_protocol::frame::SensorBlock;
-use roverhat_sim::twin::TwinConfig;
 use roverhat_tui::{App, Event, Key, KeyCode, Rgb, Teleop, View};
 
 use rover_cli::keys::{Input, NoInput};
 use rover_cli::session::{Ended, Flow, Session, SessionConfig};
-use rover_cli::sim::TwinLink;
 use rover_cli::Exit;
 
 fn key(c: char) -> Event {
@@ -283,11 +282,10 @@ fn a_panic_in_the_loop_still_stops_the_motors() {
 
 #[test]
 fn against_the_twin_role_leds_and_the_dead_man() {
-    let link = TwinLink::new(TwinConfig::default(), 1.0).unwrap();
-    let twin = link.clone();
+    let twin = SimHandle::new(TwinConfig::default()).unwrap();
     let app = App::new().with_teleop(Teleop::default());
     let mut s = Session::new(
-        Rover::new(link),
+        Rover::new(twin.transport()),
         Some(twin.clone()),
         app,
         SessionConfig::dashboard(),
