@@ -1,4 +1,5 @@
-//! Shared harness of the accumulator fuzz targets.
+//! Shared harnesses of the fuzz targets: the accumulator targets' (below)
+//! and the firmware core's ([`firmware`]).
 //!
 //! Input layout, chosen so that a seed is easy to write by hand:
 //!
@@ -25,6 +26,8 @@
 //!   position, a window that is a valid frame is taken whole, else move on
 //!   by one byte), run separately on each stretch of stream between gaps of
 //!   10 ms or more.
+
+pub mod firmware;
 
 use roverhat_protocol::accumulator::{
     Accumulator, CommandAccumulator, DropReason, Feed, ResponseAccumulator, INTER_BYTE_TIMEOUT_US,
