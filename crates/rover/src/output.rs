@@ -59,7 +59,7 @@ pub fn sensor_lines(s: &SensorBlock) -> String {
         line(
             &mut text,
             &format!("motor {} current", m.number()),
-            &format!("{current} A"),
+            &format!("{current:.3} A"),
         );
     }
     text

@@ -75,7 +75,7 @@ fn telemetry_shows_sensors_with_units() {
         "accel Z                 999.912 mg (raw 4098)",
         "gyro X                  0.0 mdps (raw 0)",
         "TOF distance            0 mm",
-        "motor 1 current         0.3 A",
+        "motor 1 current         0.300 A",
     ] {
         assert!(out.contains(needle), "{needle}: {out}");
     }
