@@ -151,6 +151,34 @@ impl<T: Link + ?Sized> Link for Box<T> {
     }
 }
 
+/// Waits until one of `fds` is readable or `timeout` has passed.
+///
+/// `poll(2)` counts whole milliseconds, so a wait shorter than 1 ms (the
+/// gaps between paced bytes at 115200 baud are 87 us) would become a busy
+/// loop of zero-timeout polls that holds a core the host needs. Such a wait
+/// checks readiness once and then sleeps for the rest instead; a longer one
+/// polls for its whole milliseconds and leaves the remainder to the next
+/// call. An interrupted wait counts as done.
+pub(crate) fn wait_fds(fds: &mut [nix::poll::PollFd], timeout: Duration) -> io::Result<()> {
+    use nix::poll::{poll, PollTimeout};
+    let ms = timeout.as_millis();
+    let result = if ms == 0 {
+        match poll(fds, PollTimeout::ZERO) {
+            Ok(0) => {
+                std::thread::sleep(timeout);
+                Ok(0)
+            }
+            other => other,
+        }
+    } else {
+        poll(fds, PollTimeout::from(u16::try_from(ms).unwrap_or(u16::MAX)))
+    };
+    match result {
+        Ok(_) | Err(nix::Error::EINTR) => Ok(()),
+        Err(e) => Err(io::Error::from(e)),
+    }
+}
+
 /// Output waiting for a host that is slow to read: a bounded FIFO that
 /// drops its oldest bytes when full.
 #[derive(Debug, Default)]

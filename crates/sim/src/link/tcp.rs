@@ -15,7 +15,7 @@ use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::os::fd::AsFd;
 use std::time::Duration;
 
-use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+use nix::poll::{PollFd, PollFlags};
 
 use super::{Link, Pending};
 
@@ -161,15 +161,11 @@ impl Link for TcpLink {
     }
 
     fn wait_readable(&self, timeout: Duration) -> io::Result<()> {
-        let ms = u16::try_from(timeout.as_millis()).unwrap_or(u16::MAX);
         let mut fds = vec![PollFd::new(self.listener.as_fd(), PollFlags::POLLIN)];
         if let Some((s, _)) = &self.client {
             fds.push(PollFd::new(s.as_fd(), PollFlags::POLLIN));
         }
-        match poll(&mut fds, PollTimeout::from(ms)) {
-            Ok(_) | Err(nix::Error::EINTR) => Ok(()),
-            Err(e) => Err(io::Error::from(e)),
-        }
+        super::wait_fds(&mut fds, timeout)
     }
 
     fn is_connected(&self) -> bool {
