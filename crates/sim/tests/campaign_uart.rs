@@ -151,7 +151,8 @@ impl ByWeight {
             .enumerate()
             .skip(2)
             .map(|(w, &n)| n as f64 * rate[w])
-            .sum()
+            .sum::<f64>()
+            + 0.0 // an empty sum is -0.0
     }
 
     /// Accepted patterns of weight >= 2.
