@@ -153,27 +153,18 @@ impl<T: Link + ?Sized> Link for Box<T> {
 
 /// Waits until one of `fds` is readable or `timeout` has passed.
 ///
-/// `poll(2)` counts whole milliseconds, so a wait shorter than 1 ms (the
-/// gaps between paced bytes at 115200 baud are 87 us) would become a busy
-/// loop of zero-timeout polls that holds a core the host needs. Such a wait
-/// checks readiness once and then sleeps for the rest instead; a longer one
-/// polls for its whole milliseconds and leaves the remainder to the next
-/// call. An interrupted wait counts as done.
+/// `poll(2)` counts whole milliseconds: a longer wait polls for its whole
+/// milliseconds and leaves the remainder to the next call, and a wait
+/// shorter than 1 ms (the gaps between paced bytes at 115200 baud are
+/// 87 us) is a zero-timeout poll, so the caller spins until the byte is due.
+/// Spinning keeps the byte timing exact: sleeping instead overshoots by
+/// 35-80 us a wait on this kind of machine even with the timer slack at
+/// 1 us, which cost more of the wire rate than the spinning's CPU did
+/// (`scripts/bench --only uart_sim`). An interrupted wait counts as done.
 pub(crate) fn wait_fds(fds: &mut [nix::poll::PollFd], timeout: Duration) -> io::Result<()> {
     use nix::poll::{poll, PollTimeout};
-    let ms = timeout.as_millis();
-    let result = if ms == 0 {
-        match poll(fds, PollTimeout::ZERO) {
-            Ok(0) => {
-                std::thread::sleep(timeout);
-                Ok(0)
-            }
-            other => other,
-        }
-    } else {
-        poll(fds, PollTimeout::from(u16::try_from(ms).unwrap_or(u16::MAX)))
-    };
-    match result {
+    let ms = u16::try_from(timeout.as_millis()).unwrap_or(u16::MAX);
+    match poll(fds, PollTimeout::from(ms)) {
         Ok(_) | Err(nix::Error::EINTR) => Ok(()),
         Err(e) => Err(io::Error::from(e)),
     }
