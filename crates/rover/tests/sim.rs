@@ -150,3 +150,112 @@ fn rover_sim_serves_tcp_until_terminated() {
     let (_, err, code) = run(&["sim", "--port", "/dev/ttyUSB0"]);
     assert_eq!(code, 2, "{err}");
 }
+
+/// A `rover sim` child process, killed when dropped.
+struct Served {
+    child: std::process::Child,
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `rover sim ARGS` and returns it with the value of its first
+/// stdout line that starts with `prefix`.
+fn serve(args: &[&str], prefix: &str) -> (Served, String) {
+    let mut child = Process::new(env!("CARGO_BIN_EXE_rover"))
+        .arg("sim")
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let served = Served { child };
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let line = rx.recv_timeout(left).expect("rover sim printed no banner");
+        if let Some(value) = line.strip_prefix(prefix) {
+            return (served, value.trim().to_owned());
+        }
+    }
+}
+
+#[test]
+fn watch_ping_and_errors_over_the_simulators_pseudo_terminal() {
+    let link = std::env::temp_dir().join(format!("rover-e2e-{}", std::process::id()));
+    let link_s = link.to_str().unwrap().to_owned();
+    let (_sim, _) = serve(
+        &[
+            "--pty-link",
+            &link_s,
+            "--nvm",
+            ":memory:",
+            "--baud",
+            "115200",
+        ],
+        "pty-link:",
+    );
+
+    // watch --format json: JSON Lines with real sensor values (about +1 g on Z).
+    let (out, err, code) = run(&[
+        "--port", &link_s, "watch", "--format", "json", "--count", "3", "--rate", "20",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 3, "{out}");
+    for row in &rows {
+        let sensors = &row["sensors"];
+        let z = sensors["accel_z_mg"].as_f64().unwrap();
+        assert!((900.0..1100.0).contains(&z), "{row}");
+        assert_eq!(sensors["tof_mm"], 0, "MODI is off (D14): {row}");
+    }
+
+    // ping against the paced link: every NOP answered, at most the wire rate.
+    let (out, err, code) = run(&["--port", &link_s, "--json", "ping", "--count", "20"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["answered"], 20, "{v}");
+    let rate = v["commands_per_s"].as_f64().unwrap();
+    assert!(
+        rate > 100.0 && rate <= 175.0,
+        "D23 limits the paced link to 174.5/s: {v}"
+    );
+
+    // A device error is exit 1, bad input exit 2 with nothing sent.
+    let (_, err, code) = run(&["--port", &link_s, "raw", "0x0042"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("INV_CMD"), "{err}");
+    let (out, err, code) = run(&["--port", &link_s, "throttle", "1=101"]);
+    assert_eq!((code, out.as_str()), (2, ""), "{err}");
+    assert!(err.contains("-100..=100"), "{err}");
+    let (_, err, code) = run(&["--port", &link_s, "throttle", "1=40@2s"]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn a_vanished_simulator_is_a_transport_error() {
+    let (sim, addr) = serve(&["--tcp", "127.0.0.1:0", "--nvm", ":memory:"], "tcp:");
+    let (_, err, code) = run(&["--tcp", &addr, "nop"]);
+    assert_eq!(code, 0, "{err}");
+    drop(sim);
+    let (out, err, code) = run(&["--tcp", &addr, "nop"]);
+    assert_eq!(code, 3, "{out}{err}");
+    assert!(
+        err.contains("rover sim"),
+        "the message says what to try: {err}"
+    );
+}
