@@ -11,64 +11,25 @@
 //! cargo bench -p roverhat-firmware --bench device
 //! ```
 
-use core::convert::Infallible;
 use std::hint::black_box;
 
 use divan::counter::ItemsCount;
 use divan::Bencher;
-use roverhat_firmware::hal::{self, ImuSample, Parts, RamNvm};
+use roverhat_firmware::hal::{Parts, StillBoard};
 use roverhat_firmware::settings::NVM_MIN_CAPACITY;
 use roverhat_firmware::{ButtonState, Device, Input, Instant, Output};
-use roverhat_protocol::command::{Command, CsaGain, Motor, Switch, Throttle};
+use roverhat_protocol::command::{Command, Switch, Throttle};
 use roverhat_protocol::frame::{CommandFrame, COMMAND_FRAME_LEN};
 
 fn main() {
     divan::main();
 }
 
-/// Sensors that read constant values.
-struct Still;
-
-impl hal::ErrorType for Still {
-    type Error = Infallible;
-}
-
-impl hal::Imu for Still {
-    fn read(&mut self) -> Result<ImuSample, Infallible> {
-        Ok(ImuSample {
-            accel: [10, -20, 4096],
-            gyro: [1, 2, 3],
-        })
-    }
-}
-
-impl hal::Tof for Still {
-    fn read_mm(&mut self) -> Result<u16, Infallible> {
-        Ok(250)
-    }
-}
-
-impl hal::CurrentSense for Still {
-    fn set_gain(&mut self, _: Motor, _: CsaGain) -> Result<(), Infallible> {
-        Ok(())
-    }
-
-    fn read_code(&mut self, _: Motor) -> Result<u16, Infallible> {
-        Ok(hal::ADC_MID + 100)
-    }
-}
-
-type Board = Parts<Still, Still, Still, RamNvm<NVM_MIN_CAPACITY>>;
+type Board = StillBoard<NVM_MIN_CAPACITY>;
 
 /// A booted device with its boot outputs drained.
 fn device() -> Device<Board> {
-    let board = Parts {
-        imu: Still,
-        tof: Still,
-        current: Still,
-        nvm: RamNvm::new(),
-    };
-    let mut dev = Device::new(board, Instant::ZERO, ButtonState::Released);
+    let mut dev = Device::new(Parts::still(), Instant::ZERO, ButtonState::Released);
     while dev.poll_output().is_some() {}
     dev
 }

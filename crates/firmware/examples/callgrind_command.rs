@@ -17,49 +17,16 @@
 //! `nop_telemetry` turns telemetry on first, so each response samples the
 //! sensors). Host only: it uses `std` for its arguments.
 
-use core::convert::Infallible;
 use std::hint::black_box;
 use std::process::ExitCode;
 
-use roverhat_firmware::hal::{self, ImuSample, Parts, RamNvm};
+use roverhat_firmware::hal::{Parts, StillBoard};
 use roverhat_firmware::settings::NVM_MIN_CAPACITY;
 use roverhat_firmware::{ButtonState, Device, Input, Instant, Output};
-use roverhat_protocol::command::{Command, CsaGain, Motor, Switch, Throttle};
+use roverhat_protocol::command::{Command, Switch, Throttle};
 use roverhat_protocol::frame::{CommandFrame, COMMAND_FRAME_LEN, RESPONSE_FRAME_LEN};
 
-/// Sensors that read constant values.
-struct Still;
-
-impl hal::ErrorType for Still {
-    type Error = Infallible;
-}
-
-impl hal::Imu for Still {
-    fn read(&mut self) -> Result<ImuSample, Infallible> {
-        Ok(ImuSample {
-            accel: [10, -20, 4096],
-            gyro: [1, 2, 3],
-        })
-    }
-}
-
-impl hal::Tof for Still {
-    fn read_mm(&mut self) -> Result<u16, Infallible> {
-        Ok(250)
-    }
-}
-
-impl hal::CurrentSense for Still {
-    fn set_gain(&mut self, _: Motor, _: CsaGain) -> Result<(), Infallible> {
-        Ok(())
-    }
-
-    fn read_code(&mut self, _: Motor) -> Result<u16, Infallible> {
-        Ok(hal::ADC_MID + 100)
-    }
-}
-
-type Board = Parts<Still, Still, Still, RamNvm<NVM_MIN_CAPACITY>>;
+type Board = StillBoard<NVM_MIN_CAPACITY>;
 
 fn frame(cmd: Command) -> [u8; COMMAND_FRAME_LEN] {
     CommandFrame::from(cmd).to_bytes()
@@ -99,13 +66,7 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     };
 
-    let board = Parts {
-        imu: Still,
-        tof: Still,
-        current: Still,
-        nvm: RamNvm::new(),
-    };
-    let mut dev = Device::new(board, Instant::ZERO, ButtonState::Released);
+    let mut dev = Device::new(Parts::still(), Instant::ZERO, ButtonState::Released);
     while dev.poll_output().is_some() {}
     let mut now = Instant::from_millis(1);
     if telemetry {

@@ -38,6 +38,8 @@
 //! assert_eq!(amps_to_code(0.5, CsaGain::G1), 2669);
 //! ```
 
+use core::convert::Infallible;
+
 use roverhat_protocol::command::{CsaGain, Motor};
 
 /// What went wrong in a driver, in terms the core can act on.
@@ -71,7 +73,7 @@ pub trait Error: core::fmt::Debug {
     fn kind(&self) -> ErrorKind;
 }
 
-impl Error for core::convert::Infallible {
+impl Error for Infallible {
     fn kind(&self) -> ErrorKind {
         match *self {}
     }
@@ -239,6 +241,66 @@ impl<T: Board + ?Sized> Board for &mut T {
     }
     fn nvm(&mut self) -> &mut Self::Nvm {
         T::nvm(self)
+    }
+}
+
+/// Sensors that always read the same plausible values: at rest, level,
+/// TOF 250 mm, a small current on every channel. For examples, benchmarks
+/// and bring-up, where the values do not matter but the calls must happen.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Still;
+
+impl Still {
+    /// The IMU sample it reads: about +1 g on Z, a little rate noise.
+    pub const SAMPLE: ImuSample = ImuSample {
+        accel: [10, -20, 4096],
+        gyro: [1, 2, 3],
+    };
+    /// The TOF distance it reads, in mm.
+    pub const TOF_MM: u16 = 250;
+    /// The current-sense code it reads (a little above mid-scale).
+    pub const CODE: u16 = ADC_MID + 100;
+}
+
+impl ErrorType for Still {
+    type Error = Infallible;
+}
+
+impl Imu for Still {
+    fn read(&mut self) -> Result<ImuSample, Infallible> {
+        Ok(Still::SAMPLE)
+    }
+}
+
+impl Tof for Still {
+    fn read_mm(&mut self) -> Result<u16, Infallible> {
+        Ok(Still::TOF_MM)
+    }
+}
+
+impl CurrentSense for Still {
+    fn set_gain(&mut self, _: Motor, _: CsaGain) -> Result<(), Infallible> {
+        Ok(())
+    }
+
+    fn read_code(&mut self, _: Motor) -> Result<u16, Infallible> {
+        Ok(Still::CODE)
+    }
+}
+
+/// A board of [`Still`] sensors and `N` bytes of RAM NVM.
+pub type StillBoard<const N: usize> = Parts<Still, Still, Still, RamNvm<N>>;
+
+impl<const N: usize> Parts<Still, Still, Still, RamNvm<N>> {
+    /// [`Still`] sensors with erased RAM NVM.
+    #[must_use]
+    pub fn still() -> Self {
+        Parts {
+            imu: Still,
+            tof: Still,
+            current: Still,
+            nvm: RamNvm::new(),
+        }
     }
 }
 
