@@ -85,6 +85,7 @@ use roverhat_protocol::{CommandId, ResponseCode};
 use crate::ble::{BleLink, Characteristic};
 use crate::reading::{Reading, Source};
 use crate::stats::LinkStats;
+use crate::telemetry::Pairer;
 use crate::transport::{SerialTransport, TcpTransport, Transport};
 use crate::Error;
 
@@ -309,12 +310,18 @@ impl StreamLink {
     }
 }
 
-/// Telemetry packets kept while a command is in flight over BLE.
+/// Telemetry packets kept while a command is in flight over BLE (32 s of
+/// notifications at the rate of D15).
 const TELEMETRY_QUEUE: usize = 64;
 
 struct BleSide {
     link: Box<dyn BleLink>,
-    telemetry: VecDeque<Telemetry>,
+    /// Unsolicited Data packets taken off the link and not yet paired, with
+    /// the instant each arrived.
+    telemetry: VecDeque<(Telemetry, Instant)>,
+    /// One pairer for the link, shared by every way of reading telemetry,
+    /// so a packet 1 taken by one and its packet 2 by another still pair.
+    pairer: Pairer,
 }
 
 impl BleSide {
@@ -340,7 +347,7 @@ impl BleSide {
                             self.telemetry.pop_front();
                             stats.telemetry_unpaired += 1;
                         }
-                        self.telemetry.push_back(t);
+                        self.telemetry.push_back((t, Instant::now()));
                     }
                     Err(_) => stats.crc_drops += 1,
                 }
@@ -459,6 +466,7 @@ impl Rover {
         Rover::from_backend(Backend::Ble(BleSide {
             link: Box::new(link),
             telemetry: VecDeque::new(),
+            pairer: Pairer::default(),
         }))
     }
 
@@ -653,12 +661,14 @@ impl Rover {
     /// Sends NOP and returns the sensor block of its answer (UART only).
     ///
     /// # Errors
-    /// [`Error::Usage`] over BLE (use [`Rover::telemetry`]); otherwise as
+    /// [`Error::Usage`] over BLE (use [`Rover::poll_telemetry`] or
+    /// [`Rover::telemetry`]); otherwise as
     /// [`Rover::nop`].
     pub fn read_sensors(&mut self) -> Result<Reading, Error> {
         if self.link_kind() == LinkKind::Ble {
             return Err(Error::Usage(String::from(
-                "over BLE the sensors arrive as telemetry notifications: use Rover::telemetry",
+                "over BLE the sensors arrive as telemetry notifications: use Rover::poll_telemetry \
+                 or Rover::telemetry",
             )));
         }
         self.nop()?
@@ -850,19 +860,29 @@ impl Rover {
         }
     }
 
-    // ---- for the telemetry stream ------------------------------------------
+    // ---- for the telemetry readers -----------------------------------------
 
-    /// Over BLE: the next telemetry packet, waiting until `deadline`.
-    pub(crate) fn next_ble_packet(
+    /// Over BLE: the next complete pair of telemetry packets (D15), paired
+    /// by the link's [`Pairer`], waiting until `deadline`. Packets queued
+    /// during commands come first, then what the link has received, then
+    /// what arrives before the deadline. Returns the index, the combined
+    /// block and when its last packet arrived; `None` over UART or when the
+    /// deadline passed without a pair.
+    pub(crate) fn next_ble_pair(
         &mut self,
         deadline: Instant,
-    ) -> Result<Option<Telemetry>, Error> {
+    ) -> Result<Option<(u8, SensorBlock, Instant)>, Error> {
         let Backend::Ble(side) = &mut self.backend else {
             return Ok(None);
         };
         loop {
-            if let Some(t) = side.telemetry.pop_front() {
-                return Ok(Some(t));
+            while let Some((packet, at)) = side.telemetry.pop_front() {
+                let before = side.pairer.unpaired();
+                let paired = side.pairer.push(packet);
+                self.stats.telemetry_unpaired += side.pairer.unpaired().saturating_sub(before);
+                if let Some((index, block)) = paired {
+                    return Ok(Some((index, block, at)));
+                }
             }
             let Some(n) = side.link.recv(deadline)? else {
                 return Ok(None);
@@ -873,6 +893,15 @@ impl Rover {
             {
                 self.stats.stale_responses += 1;
             }
+        }
+    }
+
+    /// Over BLE: packets the link's pairer has dropped for want of a
+    /// partner (0 over UART).
+    pub(crate) fn ble_unpaired(&self) -> u64 {
+        match &self.backend {
+            Backend::Ble(side) => side.pairer.unpaired(),
+            Backend::Stream(_) => 0,
         }
     }
 

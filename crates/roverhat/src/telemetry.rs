@@ -1,4 +1,5 @@
-//! Telemetry as an iterator of [`Reading`]s.
+//! Telemetry as [`Reading`]s: a blocking iterator, or over BLE a
+//! non-blocking poll.
 //!
 //! [`Rover::telemetry`] turns telemetry on and returns a
 //! [`TelemetryStream`]. How readings come depends on the link:
@@ -13,6 +14,14 @@
 //! that stopped one (a lost link, no telemetry in time). Use `take`, or
 //! stop at the first error. [`TelemetryStream::rover`] gives the client
 //! back between readings, for programs that react to what they read.
+//!
+//! A program with a loop of its own (a user interface that must not
+//! block) takes BLE readings with [`Rover::poll_telemetry`] instead: it
+//! sends nothing, hands out the next pair that has arrived, and waits no
+//! longer than it is told. Notifications that arrive while a command waits
+//! for its answer are kept for it (up to 64 packets, the oldest dropped
+//! first), so sending commands between polls loses no reading. One pairer
+//! per link serves both ways of reading.
 //!
 //! ```
 //! use roverhat::{Rover, testing::FakeDevice};
@@ -31,7 +40,7 @@
 //! ```
 
 use std::thread;
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 use roverhat_protocol::ble::Telemetry;
 use roverhat_protocol::command::Switch;
@@ -125,8 +134,21 @@ pub struct TelemetryStream<'r> {
     rover: &'r mut Rover,
     period: Duration,
     next_poll: Instant,
-    pairer: Pairer,
+    /// The link pairer's count of unpaired packets when the stream began.
+    unpaired_at_start: u64,
     max_wait: Duration,
+}
+
+/// A reading of a BLE pair whose last packet arrived at `at`.
+fn ble_reading(index: u8, raw: SensorBlock, at: Instant) -> Reading {
+    let ago = Instant::now().saturating_duration_since(at);
+    let now = SystemTime::now();
+    Reading {
+        raw,
+        at,
+        time: now.checked_sub(ago).unwrap_or(now),
+        source: Source::Ble { index },
+    }
 }
 
 impl Rover {
@@ -141,10 +163,70 @@ impl Rover {
         Ok(TelemetryStream {
             period,
             next_poll: Instant::now(),
-            pairer: Pairer::default(),
+            unpaired_at_start: self.ble_unpaired(),
             max_wait: Duration::from_millis(2500),
             rover: self,
         })
+    }
+
+    /// Over BLE: the next telemetry reading that has arrived, waiting at
+    /// most `wait` for one; `Ok(None)` when none completed in that time.
+    ///
+    /// Nothing is sent: turn telemetry on first
+    /// ([`set_telemetry`](Rover::set_telemetry)), and again after a
+    /// reconnect (the board turns it off when the link drops). Packets
+    /// are taken in the order they arrived, those kept while commands were
+    /// in flight first, and paired by index (D15); a packet whose partner
+    /// never came is dropped and counted in
+    /// [`LinkStats::telemetry_unpaired`](crate::LinkStats::telemetry_unpaired).
+    /// At most one reading comes back a call: call again until `None` to
+    /// take everything that is there. `Duration::ZERO` never sleeps.
+    ///
+    /// A reading's [`at`](Reading::at) is when its last packet reached
+    /// the host, which may be before this call.
+    ///
+    /// ```
+    /// use std::time::Duration;
+    /// use roverhat::testing::{FakeDevice, Timing};
+    /// use roverhat::{Rover, Source, Switch};
+    ///
+    /// # fn main() -> Result<(), roverhat::Error> {
+    /// // A fake that notifies every 40 ms instead of every second.
+    /// let device = FakeDevice::with_timing(Timing {
+    ///     telemetry_period: Duration::from_millis(40),
+    ///     pair_gap: Duration::from_millis(10),
+    ///     ..Timing::default()
+    /// });
+    /// let mut rover = Rover::over_ble(device.ble_link());
+    /// rover.set_telemetry(Switch::On)?;
+    /// // Nothing yet: the first pair comes one interval after telemetry is on.
+    /// assert!(rover.poll_telemetry(Duration::ZERO)?.is_none());
+    /// let reading = rover.poll_telemetry(Duration::from_millis(500))?.expect("a pair");
+    /// assert_eq!(reading.source, Source::Ble { index: 0 });
+    /// assert!((reading.accel_mps2()[2] - 9.8).abs() < 0.1);
+    /// # Ok(())
+    /// # }
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::Usage`] over UART, where readings come with the answers
+    /// ([`Rover::read_sensors`], [`Rover::telemetry`]);
+    /// [`Error::LinkLost`] once the link is down and what it had received
+    /// has been handed out.
+    pub fn poll_telemetry(&mut self, wait: Duration) -> Result<Option<Reading>, Error> {
+        if self.link_kind() != LinkKind::Ble {
+            return Err(Error::Usage(String::from(
+                "over UART the sensors come with each answer: use Rover::read_sensors or \
+                 Rover::telemetry",
+            )));
+        }
+        let now = Instant::now();
+        let deadline = now.checked_add(wait).unwrap_or(now);
+        let Some((index, raw, at)) = self.next_ble_pair(deadline)? else {
+            return Ok(None);
+        };
+        self.stats_mut().telemetry_readings += 1;
+        Ok(Some(ble_reading(index, raw, at)))
     }
 }
 
@@ -162,10 +244,12 @@ impl TelemetryStream<'_> {
         self.rover
     }
 
-    /// Packets dropped for want of a partner (BLE).
+    /// Packets dropped for want of a partner since the stream began (BLE).
     #[must_use]
     pub fn unpaired(&self) -> u64 {
-        self.pairer.unpaired()
+        self.rover
+            .ble_unpaired()
+            .saturating_sub(self.unpaired_at_start)
     }
 
     fn poll_uart(&mut self) -> Result<Reading, Error> {
@@ -188,19 +272,11 @@ impl TelemetryStream<'_> {
     fn wait_ble(&mut self) -> Result<Reading, Error> {
         let start = Instant::now();
         let deadline = start + self.max_wait;
-        loop {
-            let before = self.pairer.unpaired();
-            let got = self.rover.next_ble_packet(deadline)?;
-            let Some(packet) = got else {
-                return Err(Error::NoTelemetry {
-                    waited: start.elapsed(),
-                });
-            };
-            let paired = self.pairer.push(packet);
-            self.rover.stats_mut().telemetry_unpaired += self.pairer.unpaired() - before;
-            if let Some((index, block)) = paired {
-                return Ok(Reading::new(block, Source::Ble { index }));
-            }
+        match self.rover.next_ble_pair(deadline)? {
+            Some((index, raw, at)) => Ok(ble_reading(index, raw, at)),
+            None => Err(Error::NoTelemetry {
+                waited: start.elapsed(),
+            }),
         }
     }
 }

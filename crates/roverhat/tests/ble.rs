@@ -210,3 +210,70 @@ fn the_fake_link_reports_its_state() {
     assert_eq!(link.state(), LinkState::Disconnected);
     assert!(link.write_mailbox(&[0; 20]).is_err());
 }
+
+#[test]
+fn poll_telemetry_hands_out_what_arrived_during_commands() {
+    let (device, mut rover) = ble();
+    rover.set_telemetry(Switch::On).unwrap();
+    let on = Instant::now();
+    assert!(rover.poll_telemetry(Duration::ZERO).unwrap().is_none());
+    // Commands only for three 40 ms intervals: pairs complete at 50, 90
+    // and 130 ms, the next at 170 ms.
+    while on.elapsed() < Duration::from_millis(150) {
+        rover.nop().unwrap();
+    }
+    let t0 = Instant::now();
+    let mut readings = Vec::new();
+    while let Some(r) = rover.poll_telemetry(Duration::ZERO).unwrap() {
+        readings.push(r);
+    }
+    assert!(
+        t0.elapsed() < Duration::from_millis(15),
+        "{:?}",
+        t0.elapsed()
+    );
+    let idx: Vec<_> = readings
+        .iter()
+        .map(|r| match r.source {
+            Source::Ble { index } => index,
+            Source::Uart => panic!("not a BLE reading"),
+        })
+        .collect();
+    assert_eq!(idx, [0, 1, 2]);
+    // Each reading carries the time its notification came, not the poll's.
+    for (n, r) in readings.iter().enumerate() {
+        let ms = r.at.saturating_duration_since(on).as_millis();
+        let expect = 50 + 40 * n as u128;
+        assert!(ms + 5 >= expect && ms < expect + 25, "{n}: {ms} ms");
+    }
+    assert_eq!(rover.stats().telemetry_readings, 3);
+    // A stream on the same client goes on from there.
+    let r = rover
+        .telemetry(Duration::from_secs(1))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
+    assert!(matches!(r.source, Source::Ble { index: 3 }), "{r:?}");
+
+    device.lose_ble_link();
+    let err = rover.poll_telemetry(Duration::from_millis(10)).unwrap_err();
+    assert!(matches!(err, Error::LinkLost), "{err:?}");
+}
+
+#[test]
+fn poll_telemetry_skips_lone_packets() {
+    let (device, mut rover) = ble();
+    rover.set_telemetry(Switch::On).unwrap();
+    let lone = Telemetry::Currents {
+        index: 77,
+        currents: [0.1; 4],
+    };
+    device.inject_notification(Notification::unsolicited(&lone.to_bytes()));
+    let r = rover
+        .poll_telemetry(Duration::from_millis(200))
+        .unwrap()
+        .expect("the first real pair");
+    assert!(matches!(r.source, Source::Ble { index: 0 }), "{r:?}");
+    assert_eq!(rover.stats().telemetry_unpaired, 1);
+}
