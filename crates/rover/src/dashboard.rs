@@ -8,8 +8,9 @@
 //! resets seen, and, over the in-process twin (`--sim`), the BLE role and
 //! the LED colours. It turns telemetry on (D13: off at boot) and off again
 //! on exit when it was off. Over UART it polls with NOP at `--rate`; over
-//! BLE the charts stay empty (the board notifies about once a second,
-//! D15, and this view does not wait for notifications).
+//! BLE (`--ble`) the board notifies on its own about once a second (D15),
+//! and each reading goes on the charts as it arrives, drive commands or
+//! not, without holding up the keys or the redraws.
 //!
 //! Keys: `q`/`Esc` quit, `Space` kill, `t` telemetry on/off, `e` enable
 //! driving; with driving on, the teleop keys of `rover teleop`.

@@ -3,13 +3,19 @@
 //!
 //! A [`Session`] owns the client and the app. Each [`Session::turn`]
 //!
-//! 1. polls the sensors with NOP when a reading is due (telemetry on, over
-//!    a UART link; the answers to drive commands carry readings too, D14);
+//! 1. over a UART link, polls the sensors with NOP when a reading is due
+//!    (telemetry on; the answers to drive commands carry readings too,
+//!    D14); over BLE, takes the telemetry readings that have arrived since
+//!    the last turn ([`Rover::poll_telemetry`], never waiting: the board
+//!    notifies about once a second, D15, and notifications that came in
+//!    while a command was in flight were kept for it), each charted at the
+//!    time it arrived;
 //! 2. hands the app the link statistics, the device facts (and, over the
 //!    in-process twin, its BLE role, LEDs and CSA gains);
 //! 3. waits for one input until the app's next wake-up (the teleop's drive
-//!    refresh, at most every 100 ms), the next sensor poll, or the
-//!    caller's redraw limit, whichever is first;
+//!    refresh, at most every 100 ms), the next sensor poll, the caller's
+//!    redraw limit, or over BLE with telemetry on at most
+//!    [`BLE_TELEMETRY_CHECK`], whichever is first;
 //! 4. gives the input (or a tick) to the app and carries out its
 //!    [`Action`]s in order: every `Send` goes to the board through the
 //!    SDK, so a drive key becomes a Set All Motor Throttles (Finite)
@@ -63,6 +69,15 @@ use roverhat_tui::{LinkStats as TuiStats, Teleop, TeleopConfig};
 use crate::keys::Input;
 use crate::{interrupt, Failure};
 
+/// Over BLE with telemetry on, the longest a turn waits for input before
+/// it looks for notifications again, so a reading reaches the charts
+/// within this long of its arrival whatever wait the caller allows.
+pub const BLE_TELEMETRY_CHECK: Duration = Duration::from_millis(100);
+
+/// The most BLE readings one turn takes, so a flood cannot hold up the
+/// loop (the rest wait for the next turn).
+const BLE_READINGS_PER_TURN: usize = 64;
+
 /// How a session treats telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TelemetryUse {
@@ -77,8 +92,10 @@ pub enum TelemetryUse {
 /// Settings of a [`Session`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SessionConfig {
-    /// How often to poll the sensors with NOP while telemetry is on
-    /// (`None`: only the readings that come back with drive commands).
+    /// How often to poll the sensors with NOP while telemetry is on, over
+    /// a UART link (`None`: only the readings that come back with drive
+    /// commands). Over BLE readings come as notifications whatever this
+    /// says.
     pub poll: Option<Duration>,
     /// Whether to turn telemetry on.
     pub telemetry: TelemetryUse,
@@ -436,6 +453,7 @@ impl Session {
             return Ok(Flow::End(Ended::Signal));
         }
         self.poll_if_due()?;
+        self.take_notified()?;
         self.refresh_view();
         #[cfg(feature = "gamepad")]
         {
@@ -453,6 +471,9 @@ impl Session {
         }
         if self.polling() {
             due = due.min(self.next_poll);
+        }
+        if self.telemetry_on && self.rover.link_kind() == LinkKind::Ble {
+            due = due.min(now + BLE_TELEMETRY_CHECK);
         }
         #[allow(unused_mut)]
         let mut wait = due.saturating_sub(now);
@@ -545,6 +566,29 @@ impl Session {
             return Ok(());
         }
         self.send(Command::Nop)
+    }
+
+    /// Over BLE: hands the app every telemetry reading that has arrived,
+    /// at the time it arrived. Only errors that end the link are returned.
+    fn take_notified(&mut self) -> Result<(), Failure> {
+        if self.rover.link_kind() != LinkKind::Ble {
+            return Ok(());
+        }
+        for _ in 0..BLE_READINGS_PER_TURN {
+            match self.rover.poll_telemetry(Duration::ZERO) {
+                Ok(Some(r)) => {
+                    let at = r.at.saturating_duration_since(self.start);
+                    self.take_reading(at, &r);
+                }
+                Ok(None) => break,
+                Err(e) if is_fatal(&e) => return Err(Failure::Sdk(e)),
+                Err(e) => {
+                    self.last_error = Some(e.to_string());
+                    break;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Sends `cmd`, recording it; only errors that end the link are

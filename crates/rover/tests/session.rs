@@ -6,11 +6,11 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
 
-use roverhat::sim::{SimHandle, TwinConfig};
+use roverhat::sim::{Role, SimHandle, TwinConfig};
 use roverhat::testing::FakeDevice;
-use roverhat::{Command, CommandId, Rover, Throttle, Timeout};
+use roverhat::{Command, CommandId, Rover, Switch, Throttle, Timeout};
 use roverhat_protocol::frame::SensorBlock;
-use roverhat_tui::{App, Event, Key, KeyCode, Rgb, Teleop, View};
+use roverhat_tui::{App, Event, Key, KeyCode, Rgb, Teleop, TeleopConfig, View};
 
 use rover_cli::keys::{Input, NoInput};
 use rover_cli::session::{Ended, Flow, Session, SessionConfig};
@@ -325,4 +325,115 @@ fn against_the_twin_role_leds_and_the_dead_man() {
     assert!(stop <= Duration::from_millis(260), "{stop:?}");
     s.finish().unwrap();
     assert_eq!(twin.view().throttles, [0; 4]);
+}
+
+#[test]
+fn over_ble_the_charts_fill_from_notifications_as_they_arrive() {
+    // A Peripheral-role twin at ten times real time: one telemetry
+    // interval (D15) is 100 ms of wall time.
+    let twin = SimHandle::new(TwinConfig::default().with_role(Role::Peripheral))
+        .unwrap()
+        .with_speed(10.0);
+    let rover = Rover::over_ble(twin.ble_link()).with_config(twin.client_config());
+    // The board's motor timeouts run in its own time (D8): ten times the
+    // default 250 ms keeps the motors going between the 100 ms refreshes.
+    let config = SessionConfig {
+        drive_on_key: Some(TeleopConfig::default().motor_timeout(Duration::from_millis(2500))),
+        ..SessionConfig::dashboard()
+    };
+    let mut s = Session::new(rover, Some(twin.clone()), App::new(), config);
+    s.begin().unwrap();
+    assert_eq!(
+        twin.view().telemetry,
+        Switch::On,
+        "the dashboard turns it on"
+    );
+    assert!(s.app().device_info().telemetry);
+    assert_eq!(
+        s.app().device_info().role.map(|r| r.name()),
+        Some("Peripheral")
+    );
+    assert!(s.app().history().is_empty());
+
+    // Ticks only. Readings at 1.1, 2.1, 3.1 and 4.1 virtual seconds.
+    run_for(&mut s, Duration::from_millis(460));
+    let history = s.app().history();
+    assert!((3..=5).contains(&history.len()), "{}", history.len());
+    // No NOP polling over BLE: Control Telemetry was the only command.
+    assert_eq!(s.rover().stats().commands_sent, 1);
+    assert_eq!(s.counts(), (1, 0));
+    let times: Vec<Duration> = history.iter().map(|(t, _)| *t).collect();
+    for pair in times.windows(2) {
+        let gap = pair[1] - pair[0];
+        assert!(
+            gap >= Duration::from_millis(60) && gap <= Duration::from_millis(140),
+            "{times:?}"
+        );
+    }
+    for (_, sample) in history.iter() {
+        assert!((sample.accel_g[2] - 1.0).abs() < 0.1, "{sample:?}");
+        assert_eq!(sample.tof_mm, None, "MODI off (D14)");
+    }
+    let before = history.len();
+
+    // Driving from the dashboard, spinning in place (tank: W the left side
+    // forward, Down the right side back): refreshes go out every 100 ms
+    // (real), and the readings that arrive while they wait for their
+    // answers are charted too, with the throttles commanded.
+    s.handle(key('e')).unwrap();
+    s.handle(key('w')).unwrap();
+    s.handle(Event::Key(Key::new(KeyCode::Down))).unwrap();
+    assert_eq!(twin.view().throttles, [50, -50, 50, -50]);
+    run_for(&mut s, Duration::from_millis(420));
+    let history = s.app().history();
+    assert!(
+        history.len() >= before + 3,
+        "{before} then {}",
+        history.len()
+    );
+    let (_, latest) = *history.latest().unwrap();
+    assert_eq!(latest.throttle.map(Throttle::get), [50, -50, 50, -50]);
+    // Packet 2 (currents, signed with the drive, D16) and packet 1 (the
+    // turn about Z) of the same interval.
+    let c = latest.current_a;
+    assert!(c[0] > 0.01 && c[2] > 0.01, "{latest:?}");
+    assert!(c[1] < -0.01 && c[3] < -0.01, "{latest:?}");
+    assert!(latest.gyro_dps[2].abs() > 1.0, "{latest:?}");
+    assert_eq!(s.rover().stats().telemetry_unpaired, 0);
+    let (sent, failed) = s.counts();
+    assert!(sent >= 4 && failed == 0, "{sent} sent, {failed} failed");
+
+    s.finish().unwrap();
+    let view = twin.view();
+    assert_eq!(view.throttles, [0; 4]);
+    assert_eq!(view.telemetry, Switch::Off, "put back as found");
+}
+
+#[test]
+fn over_ble_a_lost_link_ends_the_dashboard_with_status_3() {
+    let twin = SimHandle::new(TwinConfig::default().with_role(Role::Peripheral))
+        .unwrap()
+        .with_speed(10.0);
+    let rover = Rover::over_ble(twin.ble_link()).with_config(twin.client_config());
+    let mut s = Session::new(
+        rover,
+        Some(twin.clone()),
+        App::new(),
+        SessionConfig::dashboard(),
+    );
+    s.begin().unwrap();
+    run_for(&mut s, Duration::from_millis(150));
+    assert!(!s.app().history().is_empty());
+    // The board reboots: it drops the BLE link (D12).
+    twin.with_twin(roverhat::sim::Twin::reset);
+    let start = Instant::now();
+    let err = loop {
+        assert!(start.elapsed() < Duration::from_secs(2), "still going");
+        match s.turn(&mut NoInput, Duration::from_millis(20)) {
+            Ok(Flow::Continue) => {}
+            Ok(other) => panic!("{other:?}"),
+            Err(e) => break e,
+        }
+    };
+    assert_eq!(err.exit(), Exit::Transport, "{err}");
 }
