@@ -33,7 +33,13 @@
 //!
 //! - `--speed real` or `--speed N`: virtual time follows the wall clock, N
 //!   times as fast ([`Pacer`]). Host bytes are taken at the virtual time
-//!   their arrival maps to.
+//!   their arrival maps to. When the loop wakes up late (the process was
+//!   not scheduled for a while), it first catches up deadline by deadline
+//!   on the wire: each byte that came due meanwhile lands at its own time,
+//!   and only then does the twin move on to the present. So a frame that
+//!   crossed the wire back to back is never cut in two by the inter-byte
+//!   timeout (D4) just because the twin itself ran late; a real board
+//!   receives it whole.
 //! - `--speed max`: virtual time is not tied to the wall clock; it moves
 //!   only by jumping to the next thing that happens, and host bytes are
 //!   taken at the current virtual time. So that a host can still talk to
@@ -335,6 +341,11 @@ impl Server {
 
     fn step_paced(&mut self) -> Result<(), ServeError> {
         let target = self.pacer.virtual_now().unwrap_or(self.twin.now());
+        // Nothing goes out to a host between reading the clock and taking
+        // its new bytes (catching up only queues, `exchange` takes before
+        // it releases), so a command written in answer to our last byte is
+        // never stamped before it was sent.
+        self.catch_up(target)?;
         self.twin.advance_to(target);
         let now = self.twin.now();
         self.exchange(now)?;
@@ -378,6 +389,58 @@ impl Server {
             .iter()
             .filter_map(|p| p.link.next_deadline())
             .min()
+    }
+
+    /// Lands the bytes on the wire to the device that arrived by `target`
+    /// one arrival at a time, each at its own virtual time, the twin
+    /// running up to each first, so that no firmware deadline after a byte
+    /// (the inter-byte timeout, D4) fires before that byte is in. What the
+    /// device writes meanwhile goes on the wire to the host at its own time
+    /// too, but is released only by the [`Server::exchange`] that follows.
+    /// Takes nothing new from the hosts: what they sent meanwhile is taken
+    /// there, as usual.
+    fn catch_up(&mut self, target: u64) -> Result<(), ServeError> {
+        let Server {
+            twin,
+            ports,
+            reply_to,
+            buf,
+            ..
+        } = self;
+        let mut last = None;
+        while let Some(t) = ports
+            .iter()
+            .filter_map(|p| p.link.next_arrival())
+            .min()
+            .filter(|&t| t <= target)
+        {
+            // Every arrival is taken below; this only guards against one
+            // that would not move.
+            if last.is_some_and(|l| t <= l) {
+                break;
+            }
+            last = Some(t);
+            twin.advance_to(t);
+            let now = twin.now();
+            for (i, port) in ports.iter_mut().enumerate() {
+                buf.clear();
+                port.link.recv_arrived(now, buf);
+                if !buf.is_empty() {
+                    twin.uart_input(now, buf);
+                    *reply_to = i;
+                }
+            }
+            let out = twin.take_uart_output();
+            if let Some(port) = ports.get_mut(*reply_to).filter(|_| !out.is_empty()) {
+                port.link
+                    .queue_output(now, &out)
+                    .map_err(|source| ServeError::Link {
+                        link: port.endpoint.to_string(),
+                        source,
+                    })?;
+            }
+        }
+        Ok(())
     }
 
     /// Moves bytes between the links and the twin at virtual time `now`;
@@ -646,5 +709,129 @@ mod keys {
         fn drop(&mut self) {
             let _ = termios::tcsetattr(io::stdin().as_fd(), SetArg::TCSANOW, &self.saved);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::fs::{File, OpenOptions};
+    use std::io::Read;
+    use std::os::unix::fs::OpenOptionsExt;
+
+    use clap::Parser;
+    use roverhat_protocol::command::Command;
+    use roverhat_protocol::frame::{CommandFrame, ResponseFrame};
+    use roverhat_protocol::{CommandId, ResponseCode};
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        sim: SimArgs,
+    }
+
+    fn server(list: &[&str]) -> Server {
+        let argv = ["sim"].iter().chain(list).copied();
+        Server::new(&Cli::try_parse_from(argv).unwrap().sim).unwrap()
+    }
+
+    fn open_host(server: &Server) -> File {
+        OpenOptions::new()
+            .read(true)
+            .write(true)
+            .custom_flags(nix::libc::O_NOCTTY | nix::libc::O_NONBLOCK)
+            .open(server.pty_path().unwrap())
+            .unwrap()
+    }
+
+    /// Steps the server until `host` has read `want` bytes or `limit` of
+    /// real time has passed.
+    fn step_until_read(
+        server: &mut Server,
+        host: &mut File,
+        want: usize,
+        limit: Duration,
+    ) -> Vec<u8> {
+        let deadline = Instant::now() + limit;
+        let mut got = Vec::new();
+        let mut buf = [0u8; 64];
+        while got.len() < want && Instant::now() < deadline {
+            server.step().unwrap();
+            match host.read(&mut buf) {
+                Ok(n) => got.extend_from_slice(&buf[..n]),
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {}
+                Err(e) => panic!("{e}"),
+            }
+        }
+        got
+    }
+
+    /// Steps until the host's bytes are on the paced wire to the device.
+    fn step_until_on_wire(server: &mut Server) {
+        let limit = Instant::now() + Duration::from_secs(2);
+        while server.link_deadline().is_none() && Instant::now() < limit {
+            server.step().unwrap();
+        }
+        assert!(server.link_deadline().is_some(), "the frame never arrived");
+    }
+
+    /// The serve loop stalls (the process is not scheduled) for longer than
+    /// the inter-byte timeout while a paced frame is half delivered to the
+    /// firmware. Its bytes crossed the wire back to back, so the frame is
+    /// still whole (D4 is about gaps on the wire, not in the twin) and is
+    /// answered.
+    #[test]
+    fn a_stall_mid_frame_does_not_cut_the_frame() {
+        let mut server = server(&["--baud", "115200", "--nvm", ":memory:"]);
+        let mut host = open_host(&server);
+        let nop = CommandFrame::from(Command::Nop).to_bytes();
+        let mut stalled_mid_frame = 0;
+        // A loaded machine may itself stall the loop in the first
+        // millisecond, landing the whole frame; such a round does not count.
+        for _ in 0..10 {
+            host.write_all(&nop).unwrap();
+            step_until_on_wire(&mut server);
+            // 1 ms more: about the first 11 of the 27 bytes (86.8 us each)
+            // are in the firmware.
+            let on_wire = Instant::now();
+            while on_wire.elapsed() < Duration::from_millis(1) {
+                server.step().unwrap();
+            }
+            if server.link_deadline().is_some() {
+                stalled_mid_frame += 1;
+                // The stall: past the 10 ms of D4.
+                std::thread::sleep(Duration::from_millis(15));
+            }
+            let raw = step_until_read(&mut server, &mut host, 39, Duration::from_secs(2));
+            assert_eq!(raw.len(), 39, "no answer: {raw:02X?}");
+            let answer = ResponseFrame::parse(&raw).unwrap();
+            assert_eq!(answer.command_id, CommandId::from(0x0016));
+            assert_eq!(answer.code, ResponseCode::Success);
+            if stalled_mid_frame == 3 {
+                return;
+            }
+        }
+        panic!("only {stalled_mid_frame} of 10 rounds stalled mid-frame");
+    }
+
+    /// Catching up lands the bytes at their own times: the answer leaves at
+    /// the virtual time the last byte of the command arrived, so it is due
+    /// at once after a stall, not a wire time after the twin woke up.
+    #[test]
+    fn catching_up_answers_at_the_frame_time() {
+        let mut server = server(&["--baud", "115200", "--nvm", ":memory:"]);
+        let mut host = open_host(&server);
+        let nop = CommandFrame::from(Command::Nop).to_bytes();
+        host.write_all(&nop).unwrap();
+        step_until_on_wire(&mut server);
+        let taken = server.twin().now();
+        // Asleep for the whole round trip (27 + 39 bytes, 5.73 ms) and more.
+        std::thread::sleep(Duration::from_millis(20));
+        server.step().unwrap();
+        let mut raw = vec![0u8; 64];
+        let n = host.read(&mut raw).unwrap_or(0);
+        assert_eq!(n, 39, "the whole answer is due after one step");
+        assert!(ResponseFrame::parse(&raw[..n]).is_ok());
+        assert!(server.twin().now() >= taken + 5_730);
     }
 }

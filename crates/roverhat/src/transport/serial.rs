@@ -217,6 +217,89 @@ impl Transport for SerialTransport {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use roverhat_sim::link::pty::PtyLink;
+    use roverhat_sim::link::Link;
+
+    /// The twin's pseudo-terminal, unpaced, and the port on its other end.
+    fn pty_pair() -> (PtyLink, SerialTransport) {
+        let link = PtyLink::open(None).unwrap();
+        let port = SerialTransport::open(link.slave_path().to_string_lossy()).unwrap();
+        (link, port)
+    }
+
+    fn device_read(link: &mut PtyLink, want: usize) -> Vec<u8> {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let mut got = Vec::new();
+        while got.len() < want && Instant::now() < deadline {
+            link.recv(0, &mut got).unwrap();
+            if got.len() < want {
+                link.wait_readable(Duration::from_millis(5)).unwrap();
+            }
+        }
+        got
+    }
+
+    #[test]
+    fn read_waits_for_its_deadline_and_no_longer() {
+        let (_link, mut port) = pty_pair();
+        let mut buf = [0u8; 64];
+        let start = Instant::now();
+        let n = port
+            .read(&mut buf, start + Duration::from_millis(30))
+            .unwrap();
+        let took = start.elapsed();
+        assert_eq!(n, 0);
+        assert!(took >= Duration::from_millis(30), "{took:?}");
+        assert!(took < Duration::from_secs(1), "{took:?}");
+    }
+
+    #[test]
+    fn bytes_already_in_are_read_even_past_the_deadline() {
+        let (mut link, mut port) = pty_pair();
+        link.send(0, &[1, 2, 3]).unwrap();
+        // Let the terminal carry them over, then ask with a deadline gone.
+        std::thread::sleep(Duration::from_millis(20));
+        let mut buf = [0u8; 64];
+        let n = port.read(&mut buf, Instant::now()).unwrap();
+        assert_eq!(&buf[..n], [1, 2, 3]);
+        assert_eq!(port.read(&mut buf, Instant::now()).unwrap(), 0);
+    }
+
+    /// The request cycle over a terminal: stale input is counted and thrown
+    /// away, the command reaches the device whole, and an answer that comes
+    /// a byte at a time (as a paced UART sends it) is read entirely, none of
+    /// it lost to the next command's discard.
+    #[test]
+    fn discard_write_and_a_trickled_answer() {
+        let (mut link, mut port) = pty_pair();
+        link.send(0, &[0xAA; 5]).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        assert_eq!(port.discard_input().unwrap(), 5);
+
+        let command: Vec<u8> = (0..27).collect();
+        port.write_all(&command).unwrap();
+        assert_eq!(device_read(&mut link, 27), command);
+
+        let answer: Vec<u8> = (100..139).collect();
+        let writer = std::thread::spawn(move || {
+            for &b in &answer {
+                link.send(0, &[b]).unwrap();
+                std::thread::sleep(Duration::from_micros(87));
+            }
+            link
+        });
+        let deadline = Instant::now() + Duration::from_secs(2);
+        let mut got = Vec::new();
+        let mut buf = [0u8; 64];
+        while got.len() < 39 {
+            let n = port.read(&mut buf, deadline).unwrap();
+            assert!(n > 0, "timed out with {} of 39 bytes", got.len());
+            got.extend_from_slice(&buf[..n]);
+        }
+        assert_eq!(got, (100..139).collect::<Vec<u8>>());
+        let _link = writer.join().unwrap();
+        assert_eq!(port.discard_input().unwrap(), 0);
+    }
 
     #[test]
     fn missing_port_is_not_found() {

@@ -181,6 +181,49 @@ impl<L: Link> BaudLink<L> {
         &mut self.inner
     }
 
+    /// When the next byte on the wire to the device arrives, if one is on
+    /// its way (never when unpaced).
+    #[must_use]
+    pub fn next_arrival(&self) -> Option<u64> {
+        self.wires.as_ref().and_then(|w| w.to_device.next_due())
+    }
+
+    /// Appends to `out` the bytes already on the wire to the device that
+    /// have arrived by `now_us`, without taking anything new from the host
+    /// (unlike [`Link::recv`]); unpaced, there is never anything on the
+    /// wire.
+    ///
+    /// With [`BaudLink::queue_output`], this lets a serve loop that woke up
+    /// late land the bytes that came due while it was not running at their
+    /// own times, one [`BaudLink::next_arrival`] after another, before it
+    /// lets anything later happen.
+    pub fn recv_arrived(&mut self, now_us: u64, out: &mut Vec<u8>) {
+        if let Some(w) = self.wires.as_mut() {
+            while let Some(b) = w.to_device.pop_due(now_us) {
+                out.push(b);
+            }
+        }
+    }
+
+    /// Puts bytes the device wrote at virtual time `now_us` on the wire to
+    /// the host, like [`Link::send`], but releases nothing yet, not even
+    /// bytes already due: the next [`Link::poll`] (or `send`) does. A serve
+    /// loop catching up uses it so that no host sees, and answers, anything
+    /// before the loop has read the clock it takes the host's next bytes
+    /// at. Unpaced, the bytes are handed over at once.
+    ///
+    /// # Errors
+    /// As [`Link::send`] (only when unpaced).
+    pub fn queue_output(&mut self, now_us: u64, data: &[u8]) -> io::Result<()> {
+        let Some(w) = self.wires.as_mut() else {
+            return self.inner.send(now_us, data);
+        };
+        for &b in data {
+            w.to_host.push(now_us, b);
+        }
+        Ok(())
+    }
+
     /// Unwraps the link (bytes still on the wire are lost).
     pub fn into_inner(self) -> L {
         self.inner
@@ -317,6 +360,45 @@ mod tests {
             last = w.push(0, 0);
         }
         assert_eq!(last, 10_000_000);
+    }
+
+    #[test]
+    fn catching_up_by_arrivals() {
+        let (dev, host) = mem::pair();
+        let mut link = BaudLink::new(dev, 115_200).unwrap();
+        host.write(&[1, 2, 3]);
+        let mut got = Vec::new();
+        link.recv(0, &mut got).unwrap();
+        assert!(got.is_empty());
+        assert_eq!(link.next_arrival(), Some(87));
+        // More from the host: left with the host until the next recv.
+        host.write(&[4]);
+        link.recv_arrived(174, &mut got);
+        assert_eq!(got, [1, 2]);
+        assert_eq!(link.next_arrival(), Some(261));
+        // Queued output waits for a poll even when it is due.
+        link.queue_output(174, &[9; 2]).unwrap();
+        assert!(host.read_all().is_empty());
+        link.recv_arrived(10_000, &mut got);
+        assert_eq!(got, [1, 2, 3]);
+        assert_eq!(link.next_arrival(), None);
+        assert_eq!(link.next_deadline(), Some(261));
+        link.poll(10_000).unwrap();
+        assert_eq!(host.read_all(), [9, 9]);
+        link.recv(10_000, &mut got).unwrap();
+        assert_eq!(got, [1, 2, 3]);
+        link.recv(10_087, &mut got).unwrap();
+        assert_eq!(got, [1, 2, 3, 4]);
+
+        // Unpaced: nothing is ever on the wire.
+        let (dev, host) = mem::pair();
+        let mut link = BaudLink::unpaced(dev);
+        host.write(&[5]);
+        link.recv_arrived(0, &mut got);
+        assert_eq!(got, [1, 2, 3, 4]);
+        assert_eq!(link.next_arrival(), None);
+        link.queue_output(0, &[6]).unwrap();
+        assert_eq!(host.read_all(), [6]);
     }
 
     #[test]
