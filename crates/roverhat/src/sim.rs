@@ -350,30 +350,13 @@ impl Transport for SimTransport {
     }
 
     fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
-        if buf.is_empty() {
-            return Ok(0);
-        }
-        loop {
-            let now = Instant::now();
-            let wake = {
-                let mut s = self.handle.lock();
-                s.catch_up(now);
-                self.pending.extend(s.twin.take_uart_output());
-                s.next_wake()
-            };
-            if !self.pending.is_empty() {
-                let n = buf.len().min(self.pending.len());
-                for (slot, b) in buf.iter_mut().zip(self.pending.drain(..n)) {
-                    *slot = b;
-                }
-                return Ok(n);
-            }
-            if now >= deadline {
-                return Ok(0);
-            }
-            let wake = wake.map_or(deadline, |w| w.min(deadline)).min(now + SLICE);
-            thread::sleep(wake.saturating_duration_since(now));
-        }
+        let handle = &self.handle;
+        crate::transport::read_polled(&mut self.pending, buf, deadline, SLICE, |now, pending| {
+            let mut s = handle.lock();
+            s.catch_up(now);
+            pending.extend(s.twin.take_uart_output());
+            Ok(s.next_wake())
+        })
     }
 
     fn discard_input(&mut self) -> io::Result<usize> {

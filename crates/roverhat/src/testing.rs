@@ -676,40 +676,23 @@ impl Transport for FakeTransport {
     }
 
     fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
-        if buf.is_empty() {
-            return Ok(0);
-        }
-        loop {
-            let now = Instant::now();
-            let next = {
-                let mut s = lock(&self.device.state);
-                if s.unplugged {
-                    return Err(gone());
-                }
-                s.poll(now);
-                while let Some((t, _)) = s.uart_out.front() {
-                    if *t > now {
-                        break;
-                    }
-                    if let Some((_, bytes)) = s.uart_out.pop_front() {
-                        self.pending.extend(bytes);
-                    }
-                }
-                s.next_uart_release()
-            };
-            if !self.pending.is_empty() {
-                let n = buf.len().min(self.pending.len());
-                for (slot, b) in buf.iter_mut().zip(self.pending.drain(..n)) {
-                    *slot = b;
-                }
-                return Ok(n);
+        let state = &self.device.state;
+        crate::transport::read_polled(&mut self.pending, buf, deadline, SLICE, |now, pending| {
+            let mut s = lock(state);
+            if s.unplugged {
+                return Err(gone());
             }
-            if now >= deadline {
-                return Ok(0);
+            s.poll(now);
+            while let Some((t, _)) = s.uart_out.front() {
+                if *t > now {
+                    break;
+                }
+                if let Some((_, bytes)) = s.uart_out.pop_front() {
+                    pending.extend(bytes);
+                }
             }
-            let wake = next.map_or(deadline, |t| t.min(deadline)).min(now + SLICE);
-            thread::sleep(wake.saturating_duration_since(now));
-        }
+            Ok(s.next_uart_release())
+        })
     }
 
     fn discard_input(&mut self) -> io::Result<usize> {

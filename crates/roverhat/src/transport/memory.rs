@@ -45,11 +45,7 @@ pub fn pair() -> (MemoryTransport, MemoryTransport) {
 
 impl MemoryTransport {
     fn take_pending(&mut self, buf: &mut [u8]) -> usize {
-        let n = buf.len().min(self.pending.len());
-        for (slot, b) in buf.iter_mut().zip(self.pending.drain(..n)) {
-            *slot = b;
-        }
-        n
+        super::take_pending(&mut self.pending, buf)
     }
 }
 

@@ -33,8 +33,9 @@
 //! # }
 //! ```
 
+use std::collections::VecDeque;
 use std::io;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 pub mod memory;
 pub mod serial;
@@ -103,5 +104,43 @@ impl<T: Transport + ?Sized> Transport for &mut T {
     }
     fn describe(&self) -> String {
         (**self).describe()
+    }
+}
+
+/// Moves as many bytes of `pending` as fit into `buf`; returns how many.
+pub(crate) fn take_pending(pending: &mut VecDeque<u8>, buf: &mut [u8]) -> usize {
+    let n = buf.len().min(pending.len());
+    for (slot, b) in buf.iter_mut().zip(pending.drain(..n)) {
+        *slot = b;
+    }
+    n
+}
+
+/// [`Transport::read`] for an in-process device that is polled rather than
+/// woken: `poll(now, pending)` brings the device up to `now`, appends the
+/// bytes it has released, and says when it next releases any. Returns as
+/// soon as bytes are pending, `Ok(0)` once `deadline` has really passed,
+/// and sleeps in between for at most `slice` at a time.
+pub(crate) fn read_polled(
+    pending: &mut VecDeque<u8>,
+    buf: &mut [u8],
+    deadline: Instant,
+    slice: Duration,
+    mut poll: impl FnMut(Instant, &mut VecDeque<u8>) -> io::Result<Option<Instant>>,
+) -> io::Result<usize> {
+    if buf.is_empty() {
+        return Ok(0);
+    }
+    loop {
+        let now = Instant::now();
+        let next = poll(now, pending)?;
+        if !pending.is_empty() {
+            return Ok(take_pending(pending, buf));
+        }
+        if now >= deadline {
+            return Ok(0);
+        }
+        let wake = next.map_or(deadline, |t| t.min(deadline)).min(now + slice);
+        std::thread::sleep(wake.saturating_duration_since(now));
     }
 }
