@@ -9,7 +9,7 @@
 //! and the session's own drop sends Kill All Motors as the panic unwinds.
 //!
 //! ```
-//! use rover_cli::drive::render_text;
+//! use roverhat_cli::drive::render_text;
 //! use roverhat_tui::App;
 //!
 //! let text = render_text(&App::new(), 80, 24, true);

@@ -11,7 +11,7 @@
 //!   `0x`: `0x5` or `ABC` is an error, never guessed at.
 //!
 //! ```
-//! use rover_cli::hex;
+//! use roverhat_cli::hex;
 //! assert_eq!(hex::parse(&["0xEF 0xbe", "ADDE,05"]).unwrap(), [0xEF, 0xBE, 0xAD, 0xDE, 0x05]);
 //! assert!(hex::parse(&["0x5"]).is_err());
 //! ```

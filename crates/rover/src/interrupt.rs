@@ -10,8 +10,8 @@
 //!
 //! ```
 //! // Without a signal the flag stays down.
-//! rover_cli::interrupt::install();
-//! assert!(!rover_cli::interrupt::requested());
+//! roverhat_cli::interrupt::install();
+//! assert!(!roverhat_cli::interrupt::requested());
 //! ```
 
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -22,7 +22,7 @@
 //! and the program ends.
 //!
 //! ```
-//! use rover_cli::keys::{parse_line, Line};
+//! use roverhat_cli::keys::{parse_line, Line};
 //! use roverhat_tui::{Key, KeyCode, KeyKind};
 //!
 //! assert_eq!(parse_line("up"), Ok(Line::Key(Key::new(KeyCode::Up))));

@@ -42,12 +42,12 @@
 //! Every error message on stderr says what to try next.
 //!
 //! ```
-//! let r = rover_cli::run(["rover", "frame", "encode", "kill"]);
-//! assert_eq!(r.exit, rover_cli::Exit::Success);
+//! let r = roverhat_cli::run(["rover", "frame", "encode", "kill"]);
+//! assert_eq!(r.exit, roverhat_cli::Exit::Success);
 //! assert!(r.stdout.starts_with("0xEF 0xBE 0xAD 0xDE 0x07 0x00"));
 //!
 //! // A throttle out of range never needs a link: it is refused first.
-//! let r = rover_cli::run(["rover", "throttle", "1=150"]);
+//! let r = roverhat_cli::run(["rover", "throttle", "1=150"]);
 //! assert_eq!(r.exit.code(), 2);
 //! assert!(r.stderr.contains("-100..=100"));
 //! ```

@@ -9,7 +9,7 @@
 //!
 //! ```
 //! use clap::Parser;
-//! use rover_cli::link::{LinkArgs, LinkChoice};
+//! use roverhat_cli::link::{LinkArgs, LinkChoice};
 //!
 //! #[derive(Parser)]
 //! struct Cli {

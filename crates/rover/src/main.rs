@@ -1,4 +1,4 @@
-//! The `rover` binary; everything lives in the `rover_cli` library.
+//! The `rover` binary; everything lives in the `roverhat_cli` library.
 
 use std::io::IsTerminal;
 use std::process::ExitCode;
@@ -8,7 +8,7 @@ fn main() -> ExitCode {
     let tty = stdout.is_terminal();
     let mut out = stdout.lock();
     let mut err = std::io::stderr();
-    let mut con = rover_cli::Console::new(&mut out, &mut err, tty);
-    let exit = rover_cli::run_on(std::env::args_os(), &mut con);
+    let mut con = roverhat_cli::Console::new(&mut out, &mut err, tty);
+    let exit = roverhat_cli::run_on(std::env::args_os(), &mut con);
     ExitCode::from(exit.code())
 }

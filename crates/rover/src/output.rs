@@ -10,7 +10,7 @@
 //!
 //! ```
 //! use roverhat_protocol::frame::SensorBlock;
-//! use rover_cli::output::{sensor_json, sensor_lines};
+//! use roverhat_cli::output::{sensor_json, sensor_lines};
 //!
 //! let s = SensorBlock { accel: [0, 0, 4098], tof_mm: 250, ..SensorBlock::default() };
 //! assert!(sensor_lines(&s).contains("999.912 mg (raw 4098)"));

@@ -17,7 +17,7 @@
 //! the figures so far.
 //!
 //! ```
-//! use rover_cli::ping::wire_limit_per_s;
+//! use roverhat_cli::ping::wire_limit_per_s;
 //! assert_eq!(format!("{:.1}", wire_limit_per_s(115_200)), "174.5");
 //! ```
 

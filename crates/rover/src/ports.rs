@@ -7,7 +7,7 @@
 //! with the port they point to.
 //!
 //! ```
-//! use rover_cli::ports::PortInfo;
+//! use roverhat_cli::ports::PortInfo;
 //!
 //! let p = PortInfo::plain("/dev/ttyAMA0");
 //! assert_eq!(p.summary(), "/dev/ttyAMA0");

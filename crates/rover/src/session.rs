@@ -41,10 +41,10 @@
 //! use std::time::Duration;
 //! use roverhat::{testing::FakeDevice, Rover};
 //! use roverhat_tui::{App, Event, Key, Teleop};
-//! use rover_cli::keys::NoInput;
-//! use rover_cli::session::{Session, SessionConfig};
+//! use roverhat_cli::keys::NoInput;
+//! use roverhat_cli::session::{Session, SessionConfig};
 //!
-//! # fn main() -> Result<(), rover_cli::Failure> {
+//! # fn main() -> Result<(), roverhat_cli::Failure> {
 //! let device = FakeDevice::new();
 //! let app = App::new().with_teleop(Teleop::default());
 //! let mut s = Session::new(Rover::new(device.transport()), None, app, SessionConfig::teleop());
@@ -164,7 +164,7 @@ pub struct Sent {
 /// ```
 /// use std::time::Duration;
 /// use roverhat::{Command, Millis, Throttle, TimedThrottle, Timeout};
-/// use rover_cli::session::Commanded;
+/// use roverhat_cli::session::Commanded;
 ///
 /// let mut c = Commanded::default();
 /// let t = TimedThrottle::new(Throttle::new(40)?, Timeout::After(Millis::new(250)?));

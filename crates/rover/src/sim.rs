@@ -15,7 +15,7 @@
 //!
 //! ```
 //! use roverhat::Rover;
-//! use rover_cli::sim::client_config;
+//! use roverhat_cli::sim::client_config;
 //! use roverhat::sim::{SimHandle, TwinConfig};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {

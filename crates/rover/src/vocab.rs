@@ -41,7 +41,7 @@
 //! [`crate::hex`] and are zero-padded to 20 bytes.
 //!
 //! ```
-//! use rover_cli::vocab::{parse, Request};
+//! use roverhat_cli::vocab::{parse, Request};
 //! use roverhat_protocol::CommandId;
 //!
 //! // The guide's 0x0014 example: motor 1 unchanged, 2 for 5 s, 3 until

@@ -12,9 +12,9 @@ use roverhat::{Command, CommandId, Rover, Switch, Throttle, Timeout};
 use roverhat_protocol::frame::SensorBlock;
 use roverhat_tui::{App, Event, Key, KeyCode, Rgb, Teleop, TeleopConfig, View};
 
-use rover_cli::keys::{Input, NoInput};
-use rover_cli::session::{Ended, Flow, Session, SessionConfig};
-use rover_cli::Exit;
+use roverhat_cli::keys::{Input, NoInput};
+use roverhat_cli::session::{Ended, Flow, Session, SessionConfig};
+use roverhat_cli::Exit;
 
 fn key(c: char) -> Event {
     Event::Key(Key::char(c))

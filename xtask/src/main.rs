@@ -1,0 +1,52 @@
+//! The project's tasks, run as `cargo xtask <task>` (the alias lives in
+//! `.cargo/config.toml`).
+//!
+//! Each task is a module with one entry point. A task that needs a tool
+//! (a rustup target, `llvm-size`, nightly, `cargo-fuzz`, ...) installs it
+//! when it can and fails when it cannot; `--skip` turns that failure into a
+//! printed notice for the one run where a missing tool is expected.
+#![forbid(unsafe_code)]
+
+mod campaigns;
+mod ci;
+mod footprint;
+mod fuzz;
+mod tidy;
+mod util;
+
+use clap::{Parser, Subcommand};
+
+/// Project tasks for roverhat.
+#[derive(Parser, Debug)]
+#[command(name = "cargo xtask", bin_name = "cargo xtask")]
+struct Cli {
+    #[command(subcommand)]
+    task: Task,
+}
+
+#[derive(Subcommand, Debug)]
+enum Task {
+    /// Everything CI checks: fmt, clippy, tests (also with features), the
+    /// Cortex-M build and footprint, tidy, the fuzz seeds and short fuzz runs.
+    Ci(ci::Args),
+    /// Firmware flash and RAM on thumbv7em-none-eabihf, against budgets.
+    Footprint(footprint::Args),
+    /// Every cargo-fuzz target for a short time (nightly, cargo-fuzz).
+    Fuzz(fuzz::Args),
+    /// The fault campaigns and their counts.
+    Campaigns(campaigns::Args),
+    /// Checks that docs and code agree (decision ids, command grammar).
+    Tidy,
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    util::cd_root()?;
+    match cli.task {
+        Task::Ci(args) => ci::run(&args),
+        Task::Footprint(args) => footprint::run(&args).map(|_| ()),
+        Task::Fuzz(args) => fuzz::run(&args),
+        Task::Campaigns(args) => campaigns::run(&args),
+        Task::Tidy => tidy::run(),
+    }
+}
