@@ -112,7 +112,7 @@
 //! the queue drains; any other output is dropped and counted in
 //! [`Counters::outputs_dropped`]. Nothing panics.
 //!
-//! Decision ids such as "D8" refer to `decisions.md`, the project's record
+//! Decision ids such as "D8" refer to `docs/decisions.md`, the project's record
 //! of what the vendor's guide leaves open.
 #![no_std]
 #![forbid(unsafe_code)]

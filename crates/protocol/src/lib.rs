@@ -19,7 +19,7 @@
 //! The crate is `no_std`, allocates nothing and forbids `unsafe`. No input
 //! can make it panic: every parser returns a typed error instead.
 //!
-//! Decision ids such as "D3" refer to `decisions.md`, the project's record of
+//! Decision ids such as "D3" refer to `docs/decisions.md`, the project's record of
 //! what the vendor's guide leaves open.
 //!
 //! ```

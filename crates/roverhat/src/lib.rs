@@ -61,7 +61,7 @@
 //! state) for a GATT link, and hand it to [`Rover::new`] or
 //! [`Rover::over_ble`].
 //!
-//! Decision ids such as "D10" refer to `decisions.md`, the project's record
+//! Decision ids such as "D10" refer to `docs/decisions.md`, the project's record
 //! of what the vendor's guide leaves open.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]

@@ -1,6 +1,6 @@
 //! An in-memory fake RoverHat, for testing programs built on the SDK.
 //!
-//! [`FakeDevice`] answers like the board as `decisions.md` describes it,
+//! [`FakeDevice`] answers like the board as `docs/decisions.md` describes it,
 //! on the real wall clock: it reassembles command frames with the
 //! protocol crate's `CommandAccumulator` (resync D3, inter-byte timeout
 //! D4), decodes them with `Command::decode`, and answers `SUCCESS`,

@@ -48,7 +48,7 @@
 //! # }
 //! ```
 //!
-//! Decision ids such as "D16" refer to `decisions.md`, the project's record
+//! Decision ids such as "D16" refer to `docs/decisions.md`, the project's record
 //! of what the vendor's guide leaves open.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]

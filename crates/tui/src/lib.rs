@@ -58,7 +58,7 @@
 //! even that fail, every drive command this crate emits expires on the
 //! device by itself within the motor timeout (250 ms by default).
 //!
-//! Decision ids such as "D20" refer to `decisions.md`, the project's record
+//! Decision ids such as "D20" refer to `docs/decisions.md`, the project's record
 //! of what the vendor's guide leaves open.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
