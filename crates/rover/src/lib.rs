@@ -109,14 +109,14 @@ impl Exit {
         }
     }
 
-    /// The status for an SDK exit code ([`roverhat::Error::exit_code`]).
+    /// The status for an SDK error: 1 when the device answered an error
+    /// code, 2 for a usage error, 3 when the link failed.
     #[must_use]
-    pub fn from_code(code: u8) -> Exit {
-        match code {
-            0 => Exit::Success,
-            1 => Exit::Invalid,
-            2 => Exit::Usage,
-            _ => Exit::Transport,
+    pub fn for_error(e: &roverhat::Error) -> Exit {
+        match e.kind() {
+            roverhat::ErrorKind::Device => Exit::Invalid,
+            roverhat::ErrorKind::Usage => Exit::Usage,
+            roverhat::ErrorKind::Transport => Exit::Transport,
         }
     }
 }
@@ -171,7 +171,7 @@ pub enum Failure {
     /// The command line is wrong (exit 2); nothing was sent.
     Usage(String),
     /// The SDK's error: the device's answer (exit 1), a usage error (2) or
-    /// the link (3), as [`roverhat::Error::exit_code`] says.
+    /// the link (3), by [`roverhat::Error::kind`] ([`Exit::for_error`]).
     Sdk(roverhat::Error),
 }
 
@@ -181,7 +181,7 @@ impl Failure {
     pub fn exit(&self) -> Exit {
         match self {
             Failure::Usage(_) => Exit::Usage,
-            Failure::Sdk(e) => Exit::from_code(e.exit_code()),
+            Failure::Sdk(e) => Exit::for_error(e),
         }
     }
 }
@@ -190,7 +190,10 @@ impl fmt::Display for Failure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Failure::Usage(m) => f.write_str(m),
-            Failure::Sdk(e) => write!(f, "{e}"),
+            Failure::Sdk(e) => match e.hint() {
+                Some(hint) => write!(f, "{e}\nhint: {hint}"),
+                None => write!(f, "{e}"),
+            },
         }
     }
 }

@@ -281,7 +281,7 @@ impl RateMeter {
 /// group (exit 3) except a command that went unanswered.
 #[must_use]
 pub fn is_fatal(e: &Error) -> bool {
-    e.exit_code() == roverhat::exit::TRANSPORT && !matches!(e, Error::NoResponse { .. })
+    e.is_transport_error() && !matches!(e, Error::NoResponse { .. })
 }
 
 fn rgb(c: Color) -> Rgb {

@@ -15,8 +15,9 @@
 //! answer by command id, drops stale and corrupt input, retries what is safe
 //! to retry, waits out reset windows, and counts what happened
 //! ([`LinkStats`]). Device answers other than `SUCCESS` and link failures
-//! are distinct [`Error`] variants, each with a hint and an exit code
-//! ([`Error::exit_code`]).
+//! are distinct [`Error`] variants of three kinds ([`Error::kind`]: device,
+//! usage, transport), each with a short message and a hint of what to try
+//! next ([`Error::hint`]).
 //!
 //! Sensor values come as [`Reading`]s with units, one per answer over UART
 //! or as a [`telemetry`] stream. [`DeadMan`] keeps motors running only while
@@ -46,7 +47,7 @@
 //! mailbox[0] = 150;
 //! let err = rover.send_raw(0x0003, mailbox).unwrap_err();
 //! assert!(matches!(err, Error::InvalidParam { .. }));
-//! assert_eq!(err.exit_code(), 1);
+//! assert_eq!(err.kind(), roverhat::ErrorKind::Device);
 //! # Ok(())
 //! # }
 //! ```
@@ -83,6 +84,7 @@ pub mod client;
 pub mod deadman;
 mod error;
 pub mod reading;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod stats;
 pub mod telemetry;
@@ -95,7 +97,7 @@ pub use roverhat_protocol as protocol;
 pub use ble::{BleError, BleLink, GattUuids, LinkState, Notification};
 pub use client::{safe_to_repeat, Config, LinkKind, Reply, Rover};
 pub use deadman::DeadMan;
-pub use error::{exit, Error};
+pub use error::{Error, ErrorKind};
 pub use reading::{Reading, Source};
 pub use roverhat_protocol::command::{
     Command, CsaGain, DeadZones, Mailbox, Millis, Motor, Peripheral, Switch, Throttle,

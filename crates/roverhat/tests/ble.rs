@@ -163,7 +163,7 @@ fn no_telemetry_in_time_is_an_error() {
     assert!(!device.telemetry_enabled());
     let err = stream.next().unwrap().unwrap_err();
     assert!(matches!(err, Error::NoTelemetry { .. }), "{err:?}");
-    assert_eq!(err.exit_code(), 3);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Transport);
 }
 
 #[test]
@@ -175,7 +175,7 @@ fn link_loss_is_link_lost_and_stops_the_motors() {
     assert_eq!(device.motors(), [0; 4]);
     let err = rover.nop().unwrap_err();
     assert!(matches!(err, Error::LinkLost), "{err:?}");
-    assert_eq!(err.exit_code(), 3);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Transport);
     assert!(err.to_string().contains("reconnect"));
 }
 

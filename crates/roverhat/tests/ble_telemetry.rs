@@ -221,6 +221,6 @@ fn over_the_uart_it_is_a_usage_error() {
     let mut rover = Rover::new(sim.transport()).with_config(sim.client_config());
     let err = rover.poll_telemetry(Duration::from_secs(1)).unwrap_err();
     assert!(matches!(err, Error::Usage(_)), "{err:?}");
-    assert_eq!(err.exit_code(), 2);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Usage);
     assert!(err.to_string().contains("read_sensors"), "{err}");
 }

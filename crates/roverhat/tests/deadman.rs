@@ -81,7 +81,7 @@ fn a_zero_timeout_is_a_usage_error() {
     let (_device, mut rover) = uart();
     let err = DeadMan::new(&mut rover, Duration::ZERO).unwrap_err();
     assert!(matches!(err, Error::Invalid(_)), "{err:?}");
-    assert_eq!(err.exit_code(), 2);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Usage);
 }
 
 #[test]

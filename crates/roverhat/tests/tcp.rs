@@ -68,5 +68,5 @@ fn a_closed_connection_is_disconnected() {
         matches!(err, Error::Disconnected { .. } | Error::Io { .. }),
         "{err:?}"
     );
-    assert_eq!(err.exit_code(), 3);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Transport);
 }

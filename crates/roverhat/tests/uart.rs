@@ -104,7 +104,7 @@ fn send_and_send_raw_carry_exact_mailboxes() {
 }
 
 #[test]
-fn device_codes_are_device_errors_with_exit_code_1() {
+fn device_codes_are_device_errors() {
     let (device, mut rover) = uart();
     // A real INV_PARAM: throttle 101 (D7); nothing changes (D6).
     let mut mb = [0u8; 20];
@@ -144,7 +144,7 @@ fn device_codes_are_device_errors_with_exit_code_1() {
         },
         err,
     ] {
-        assert_eq!(e.exit_code(), 1);
+        assert_eq!(e.kind(), roverhat::ErrorKind::Device);
     }
     // The link is still fine afterwards.
     rover.nop().unwrap();
@@ -226,7 +226,7 @@ fn dropped_answers_are_retried_up_to_the_limit() {
         ),
         "{err:?}"
     );
-    assert_eq!(err.exit_code(), 3);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Transport);
     assert!(err.to_string().contains("115200"));
     // Three attempts of 30 ms, and not much more.
     let took = t0.elapsed();
@@ -343,7 +343,7 @@ fn busy_for_too_long_is_a_busy_error() {
         ),
         "{err:?}"
     );
-    assert_eq!(err.exit_code(), 1);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Device);
     assert!(t0.elapsed() < Duration::from_millis(300));
 }
 
@@ -455,7 +455,7 @@ fn unplugged_port_is_a_transport_error() {
     device.unplug();
     let err = rover.nop().unwrap_err();
     assert!(matches!(err, Error::Disconnected { .. }), "{err:?}");
-    assert_eq!(err.exit_code(), 3);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Transport);
     assert!(err.to_string().contains("reconnect"));
 }
 
@@ -464,7 +464,7 @@ fn nothing_out_of_range_leaves_the_host() {
     let (device, mut rover) = uart();
     assert!(roverhat::Throttle::new(-101).is_err());
     let err: Error = roverhat::Throttle::new(101).unwrap_err().into();
-    assert_eq!(err.exit_code(), 2);
+    assert_eq!(err.kind(), roverhat::ErrorKind::Usage);
     assert!(device.received().is_empty());
     rover.nop().unwrap();
 }

@@ -23,8 +23,8 @@
 //!   the wrappers that pace them at a baud rate or inject faults.
 //! - [`trace`]: the JSON Lines event trace.
 //! - [`clock`]: virtual time and its mapping to real time (`--speed`).
-//! - [`cli`]: the `rover sim` command-line options.
-//! - [`signal`]: clean shutdown on SIGINT/SIGTERM.
+//! - [`cli`]: the `rover sim` command-line options (feature `serve`).
+//! - [`signal`]: clean shutdown on SIGINT/SIGTERM (feature `serve`).
 //! - [`rng`]: the seeded random streams behind every bit of noise.
 //!
 //! Everything is deterministic under [`cli::SimArgs::seed`]: the same seed
@@ -67,13 +67,16 @@
 
 pub mod ble;
 pub mod board;
+#[cfg(feature = "serve")]
 pub mod cli;
 pub mod clock;
 pub mod link;
 pub mod nvm;
 pub mod physics;
 pub mod rng;
+#[cfg(feature = "serve")]
 pub mod serve;
+#[cfg(feature = "serve")]
 pub mod signal;
 pub mod trace;
 pub mod twin;

@@ -79,11 +79,14 @@ use roverhat_protocol::frame::ResponseFrame;
 
 use crate::ble::{BleApiError, BleNotification, Characteristic, LinkPeer, Radio};
 use crate::board::SimBoard;
+#[cfg(feature = "serve")]
 use crate::cli::SimArgs;
 use crate::link::fault::FaultEvent;
 use crate::nvm::{self, MemNvm, Nvm, NvmError};
 use crate::physics::{Plant, PlantConfig, PlantError, Pose};
-use crate::trace::{self, BleRole, TraceEvent, TraceWriter};
+#[cfg(feature = "serve")]
+use crate::trace;
+use crate::trace::{BleRole, TraceEvent, TraceWriter};
 
 /// A trace sink the twin can own (a file, standard output, a buffer).
 pub type Trace = TraceWriter<Box<dyn Write + Send>>;
@@ -207,6 +210,7 @@ impl TwinConfig {
     /// # Errors
     /// [`TwinError`] if the plant options do not fit together or a file
     /// cannot be opened.
+    #[cfg(feature = "serve")]
     pub fn from_args(args: &SimArgs) -> Result<TwinConfig, TwinError> {
         let plant = args.plant_config()?;
         let nvm = args.open_nvm(nvm::DEFAULT_CAPACITY)?;

@@ -67,11 +67,18 @@ fn fail(usage: &str, why: &str) -> ! {
     std::process::exit(2)
 }
 
-/// Runs `body`, printing an error with its hint and exiting with the
-/// error's exit code.
+/// Runs `body`, printing an error with its hint and exiting 1 (the
+/// device refused), 2 (a bad value) or 3 (the link failed), as `rover` does.
 pub fn run(body: impl FnOnce() -> Result<(), Error>) {
     if let Err(e) = body() {
         eprintln!("error: {e}");
-        std::process::exit(i32::from(e.exit_code()));
+        if let Some(hint) = e.hint() {
+            eprintln!("hint: {hint}");
+        }
+        std::process::exit(match e.kind() {
+            roverhat::ErrorKind::Device => 1,
+            roverhat::ErrorKind::Usage => 2,
+            roverhat::ErrorKind::Transport => 3,
+        });
     }
 }

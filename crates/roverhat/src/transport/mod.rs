@@ -19,7 +19,7 @@
 //!
 //! ```
 //! use roverhat::transport::{memory, Transport};
-//! use std::time::{Duration, Instant};
+//! use std::time::Instant;
 //!
 //! # fn main() -> std::io::Result<()> {
 //! let (mut host, mut device) = memory::pair();
@@ -35,7 +35,7 @@
 
 use std::collections::VecDeque;
 use std::io;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 pub mod memory;
 pub mod serial;
@@ -121,11 +121,12 @@ pub(crate) fn take_pending(pending: &mut VecDeque<u8>, buf: &mut [u8]) -> usize 
 /// bytes it has released, and says when it next releases any. Returns as
 /// soon as bytes are pending, `Ok(0)` once `deadline` has really passed,
 /// and sleeps in between for at most `slice` at a time.
+#[cfg(any(feature = "sim", feature = "testing", test))]
 pub(crate) fn read_polled(
     pending: &mut VecDeque<u8>,
     buf: &mut [u8],
     deadline: Instant,
-    slice: Duration,
+    slice: std::time::Duration,
     mut poll: impl FnMut(Instant, &mut VecDeque<u8>) -> io::Result<Option<Instant>>,
 ) -> io::Result<usize> {
     if buf.is_empty() {

@@ -307,7 +307,7 @@ mod tests {
             .open()
             .unwrap_err();
         assert!(matches!(err, Error::PortNotFound { .. }), "{err:?}");
-        assert_eq!(err.exit_code(), 3);
+        assert_eq!(err.kind(), crate::ErrorKind::Transport);
     }
 
     #[test]
@@ -319,7 +319,7 @@ mod tests {
                 "Permission denied",
             ),
         );
-        assert!(e.to_string().contains("dialout"));
+        assert!(e.hint().unwrap_or("").contains("dialout"));
         let e = open_error(
             "/dev/ttyAMA0",
             serialport::Error::new(serialport::ErrorKind::Unknown, "Device or resource busy"),

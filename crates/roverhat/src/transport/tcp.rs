@@ -240,7 +240,7 @@ mod tests {
             .connect()
             .unwrap_err();
         assert!(matches!(err, Error::Connect { .. }));
-        assert!(err.to_string().contains("rover sim --tcp"), "{err}");
-        assert_eq!(err.exit_code(), 3);
+        assert!(err.hint().unwrap_or("").contains("rover sim --tcp"), "{err}");
+        assert_eq!(err.kind(), crate::ErrorKind::Transport);
     }
 }

@@ -5,9 +5,9 @@
 //! [`Link::send`]. Every call is given the current virtual time (µs) and
 //! none blocks. Transports move the bytes to a real host:
 //!
-//! - [`pty::PtyLink`]: a pseudo-terminal, which host programs open as a
-//!   serial port;
-//! - [`tcp::TcpLink`]: a TCP listener, one client at a time;
+//! - `pty::PtyLink`: a pseudo-terminal, which host programs open as a
+//!   serial port (feature `serve`);
+//! - `tcp::TcpLink`: a TCP listener, one client at a time (feature `serve`);
 //! - [`mem::MemLink`]: an in-process pipe, for tests and embedding.
 //!
 //! Wrappers take a link and give a link, so they stack in any order
@@ -35,7 +35,9 @@ use std::time::Duration;
 pub mod baud;
 pub mod fault;
 pub mod mem;
+#[cfg(feature = "serve")]
 pub mod pty;
+#[cfg(feature = "serve")]
 pub mod tcp;
 
 /// The standard stack over a transport: faults on the wire, then baud
@@ -161,6 +163,7 @@ impl<T: Link + ?Sized> Link for Box<T> {
 /// 35-80 us a wait on this kind of machine even with the timer slack at
 /// 1 us, which cost more of the wire rate than the spinning's CPU did
 /// (`scripts/bench --only uart_sim`). An interrupted wait counts as done.
+#[cfg(feature = "serve")]
 pub(crate) fn wait_fds(fds: &mut [nix::poll::PollFd], timeout: Duration) -> io::Result<()> {
     use nix::poll::{poll, PollTimeout};
     let ms = u16::try_from(timeout.as_millis()).unwrap_or(u16::MAX);
@@ -172,12 +175,14 @@ pub(crate) fn wait_fds(fds: &mut [nix::poll::PollFd], timeout: Duration) -> io::
 
 /// Output waiting for a host that is slow to read: a bounded FIFO that
 /// drops its oldest bytes when full.
+#[cfg(feature = "serve")]
 #[derive(Debug, Default)]
 pub(crate) struct Pending {
     bytes: std::collections::VecDeque<u8>,
     dropped: u64,
 }
 
+#[cfg(feature = "serve")]
 impl Pending {
     pub(crate) fn push(&mut self, data: &[u8]) {
         self.bytes.extend(data);
