@@ -131,6 +131,7 @@ pub fn send(req: &Request, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
                         "response": code.name(),
                         "ok": false,
                         "error": e.to_string(),
+                        "hint": e.hint(),
                     });
                     con.print(&format!("{v}\n"));
                 }

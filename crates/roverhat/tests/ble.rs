@@ -176,7 +176,7 @@ fn link_loss_is_link_lost_and_stops_the_motors() {
     let err = rover.nop().unwrap_err();
     assert!(matches!(err, Error::LinkLost), "{err:?}");
     assert_eq!(err.kind(), roverhat::ErrorKind::Transport);
-    assert!(err.to_string().contains("reconnect"));
+    assert!(err.hint().unwrap_or("").contains("reconnect"));
 }
 
 #[test]

@@ -227,7 +227,7 @@ fn dropped_answers_are_retried_up_to_the_limit() {
         "{err:?}"
     );
     assert_eq!(err.kind(), roverhat::ErrorKind::Transport);
-    assert!(err.to_string().contains("115200"));
+    assert!(err.hint().unwrap_or("").contains("115200"));
     // Three attempts of 30 ms, and not much more.
     let took = t0.elapsed();
     assert!(
@@ -456,7 +456,7 @@ fn unplugged_port_is_a_transport_error() {
     let err = rover.nop().unwrap_err();
     assert!(matches!(err, Error::Disconnected { .. }), "{err:?}");
     assert_eq!(err.kind(), roverhat::ErrorKind::Transport);
-    assert!(err.to_string().contains("reconnect"));
+    assert!(err.hint().unwrap_or("").contains("reconnect"));
 }
 
 #[test]

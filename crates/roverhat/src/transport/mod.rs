@@ -19,7 +19,7 @@
 //!
 //! ```
 //! use roverhat::transport::{memory, Transport};
-//! use std::time::Instant;
+//! use std::time::{Duration, Instant};
 //!
 //! # fn main() -> std::io::Result<()> {
 //! let (mut host, mut device) = memory::pair();
