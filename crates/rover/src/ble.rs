@@ -8,11 +8,8 @@
 
 use std::time::Duration;
 
-use btleplug::api::{Central as _, Manager as _, Peripheral as _, ScanFilter};
-use btleplug::platform::Manager;
 use clap::{Args, Subcommand};
 use roverhat::BleError;
-use roverhat_protocol::ble as wire;
 use serde_json::json;
 
 use crate::{Console, Exit, Failure};
@@ -37,62 +34,15 @@ pub struct ScanArgs {
     pub all: bool,
 }
 
-/// One device heard.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Seen {
-    /// Its address.
-    pub address: String,
-    /// Its advertised local name.
-    pub name: Option<String>,
-    /// Signal strength in dBm.
-    pub rssi: Option<i16>,
-    /// Whether it advertises the RoverHat Control service.
-    pub roverhat: bool,
-}
+pub use roverhat::ble::btleplug::Seen;
 
-fn backend(e: impl std::fmt::Display) -> BleError {
-    BleError::Backend(e.to_string())
-}
-
-/// Listens for `duration` on the first adapter.
+/// Listens for `duration` on the first adapter, through the SDK's BLE
+/// adapter ([`roverhat::ble::btleplug::scan`]).
 ///
 /// # Errors
 /// [`BleError::NoAdapter`] or a backend error.
 pub fn scan(duration: Duration) -> Result<Vec<Seen>, BleError> {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .map_err(backend)?;
-    rt.block_on(async {
-        let manager = Manager::new().await.map_err(backend)?;
-        let adapter = manager
-            .adapters()
-            .await
-            .map_err(backend)?
-            .into_iter()
-            .next()
-            .ok_or(BleError::NoAdapter)?;
-        adapter
-            .start_scan(ScanFilter::default())
-            .await
-            .map_err(backend)?;
-        tokio::time::sleep(duration).await;
-        let _ = adapter.stop_scan().await;
-        let mut seen = Vec::new();
-        for p in adapter.peripherals().await.map_err(backend)? {
-            let Ok(Some(props)) = p.properties().await else {
-                continue;
-            };
-            seen.push(Seen {
-                address: props.address.to_string(),
-                name: props.local_name,
-                rssi: props.rssi,
-                roverhat: props.services.iter().any(|u| u.as_u128() == wire::SERVICE),
-            });
-        }
-        seen.sort_by(|a, b| b.roverhat.cmp(&a.roverhat).then(b.rssi.cmp(&a.rssi)));
-        Ok(seen)
-    })
+    roverhat::ble::btleplug::scan(duration)
 }
 
 /// `rover ble ...`.

@@ -51,6 +51,65 @@ fn backend(e: impl std::fmt::Display) -> BleError {
     BleError::Backend(e.to_string())
 }
 
+/// One device heard by [`scan`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Seen {
+    /// Its address.
+    pub address: String,
+    /// Its advertised local name.
+    pub name: Option<String>,
+    /// Signal strength in dBm.
+    pub rssi: Option<i16>,
+    /// Whether it advertises the RoverHat Control service (D22), as a
+    /// board in the Peripheral role does.
+    pub roverhat: bool,
+}
+
+/// Listens for `duration` on the first adapter and returns what it heard,
+/// RoverHats first, then by signal strength.
+///
+/// # Errors
+/// [`BleError::NoAdapter`] or a backend error.
+pub fn scan(duration: Duration) -> Result<Vec<Seen>, BleError> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(backend)?;
+    rt.block_on(async {
+        let manager = Manager::new().await.map_err(backend)?;
+        let adapter = manager
+            .adapters()
+            .await
+            .map_err(backend)?
+            .into_iter()
+            .next()
+            .ok_or(BleError::NoAdapter)?;
+        adapter
+            .start_scan(ScanFilter::default())
+            .await
+            .map_err(backend)?;
+        tokio::time::sleep(duration).await;
+        let _ = adapter.stop_scan().await;
+        let mut seen = Vec::new();
+        for p in adapter.peripherals().await.map_err(backend)? {
+            let Ok(Some(props)) = p.properties().await else {
+                continue;
+            };
+            seen.push(Seen {
+                address: props.address.to_string(),
+                name: props.local_name,
+                rssi: props.rssi,
+                roverhat: props
+                    .services
+                    .iter()
+                    .any(|u| u.as_u128() == roverhat_protocol::ble::SERVICE),
+            });
+        }
+        seen.sort_by(|a, b| b.roverhat.cmp(&a.roverhat).then(b.rssi.cmp(&a.rssi)));
+        Ok(seen)
+    })
+}
+
 /// How to recognise the board while scanning.
 #[derive(Debug, Clone, PartialEq, Eq)]
 enum Target {
