@@ -29,11 +29,9 @@
 //! ```
 
 use std::ffi::OsString;
-use std::time::Duration;
 
 use clap::{Args, Parser};
 use roverhat::sim::{SimHandle, TwinConfig, TwinError};
-use roverhat::Config;
 use roverhat_sim::cli::SimArgs;
 
 use crate::link::LinkArgs;
@@ -48,24 +46,9 @@ pub fn open(config: TwinConfig, speed: f64) -> Result<SimHandle, TwinError> {
     SimHandle::new(config).map(|h| h.with_speed(speed))
 }
 
-/// The SDK settings for a twin running `speed` times as fast: the reset
-/// windows (D10) and busy waits in wall time.
-#[must_use]
-pub fn client_config(speed: f64) -> Config {
-    let speed = if speed.is_finite() && speed > 0.0 {
-        speed
-    } else {
-        1.0
-    };
-    let d = Config::default();
-    let scale = |x: Duration| x.div_f64(speed);
-    d.clone()
-        .settings_reset_delay(scale(d.settings_reset_delay))
-        .system_reset_delay(scale(d.system_reset_delay))
-        .busy_wait(scale(d.busy_wait))
-        .busy_poll(scale(d.busy_poll).max(Duration::from_millis(1)))
-        .boot_grace(scale(d.boot_grace).max(Duration::from_millis(20)))
-}
+/// The SDK settings for a twin running `speed` times as fast (one
+/// definition, in the SDK).
+pub use roverhat::sim::client_config;
 
 /// Arguments after `rover sim`, handed to the twin's own parser (its
 /// options `--tcp` and `--baud` share their names with the link flags, so
@@ -157,6 +140,7 @@ mod tests {
     use super::*;
     use roverhat::{Rover, Switch, Throttle};
     use std::thread;
+    use std::time::Duration;
     use std::time::Instant;
 
     #[test]

@@ -125,6 +125,41 @@ impl Shared {
     }
 }
 
+/// The SDK settings for a twin running `speed` times as fast as the wall
+/// clock: the default [`Config`] with the reset windows (D10), busy waits
+/// and boot grace divided by `speed`, so the client waits them out in the
+/// twin's time. The busy poll keeps at least 1 ms and the boot grace at
+/// least 20 ms of wall time, so a fast twin is not polled in a spin. A
+/// speed that is not a positive number counts as 1.
+///
+/// ```
+/// use std::time::Duration;
+/// let c = roverhat::sim::client_config(10.0);
+/// assert_eq!(c.system_reset_delay, roverhat::Config::default().system_reset_delay / 10);
+/// assert_eq!(c.timeout, roverhat::Config::default().timeout);
+/// assert!(roverhat::sim::client_config(1e9).boot_grace >= Duration::from_millis(20));
+/// ```
+#[must_use]
+pub fn client_config(speed: f64) -> Config {
+    let speed = if speed.is_finite() && speed > 0.0 {
+        speed
+    } else {
+        1.0
+    };
+    let d = Config::default();
+    let scale = |x: Duration| {
+        Duration::try_from_secs_f64(x.as_secs_f64() / speed).unwrap_or(x)
+    };
+    Config {
+        busy_wait: scale(d.busy_wait),
+        busy_poll: scale(d.busy_poll).max(Duration::from_millis(1)),
+        boot_grace: scale(d.boot_grace).max(Duration::from_millis(20)),
+        settings_reset_delay: scale(d.settings_reset_delay),
+        system_reset_delay: scale(d.system_reset_delay),
+        ..d
+    }
+}
+
 /// One twin, shared by its links; see the [module docs](self).
 #[derive(Clone)]
 pub struct SimHandle {
@@ -208,26 +243,11 @@ impl SimHandle {
         self.lock().catch_up(Instant::now())
     }
 
-    /// A client configuration for this twin: the default one with the
-    /// reset, busy and boot waits scaled by `1 / speed`, so the client
-    /// waits out reset windows (D10) in the twin's time.
+    /// A client configuration for this twin ([`client_config`] at its
+    /// speed).
     #[must_use]
     pub fn client_config(&self) -> Config {
-        let speed = self.speed();
-        let d = Config::default();
-        let scale = |x: Duration| {
-            Duration::try_from_secs_f64(x.as_secs_f64() / speed)
-                .unwrap_or(x)
-                .max(Duration::from_millis(1))
-        };
-        Config {
-            busy_wait: scale(d.busy_wait),
-            busy_poll: scale(d.busy_poll),
-            boot_grace: scale(d.boot_grace),
-            settings_reset_delay: scale(d.settings_reset_delay),
-            system_reset_delay: scale(d.system_reset_delay),
-            ..d
-        }
+        client_config(self.speed())
     }
 
     /// The board's UART.
