@@ -10,6 +10,13 @@
 //! ```text
 //! cargo bench -p roverhat-firmware --bench device
 //! ```
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
 
 use std::hint::black_box;
 

@@ -115,20 +115,6 @@
 //! Decision ids such as "D8" refer to `docs/decisions.md`, the project's record
 //! of what the vendor's guide leaves open.
 #![no_std]
-#![forbid(unsafe_code)]
-#![warn(missing_docs)]
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::panic,
-        clippy::indexing_slicing,
-        clippy::unreachable,
-        clippy::todo,
-        clippy::unimplemented
-    )
-)]
 
 #[cfg(test)]
 extern crate std;

@@ -16,6 +16,13 @@
 //! ```text
 //! cargo bench -p roverhat-protocol --bench accumulators
 //! ```
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
 
 use std::hint::black_box;
 

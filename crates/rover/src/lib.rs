@@ -51,8 +51,6 @@
 //! assert_eq!(r.exit.code(), 2);
 //! assert!(r.stderr.contains("-100..=100"));
 //! ```
-#![forbid(unsafe_code)]
-#![warn(missing_docs)]
 
 use std::ffi::OsString;
 use std::fmt;

@@ -197,9 +197,7 @@ impl Error {
                 "wait a second for the reset to finish and try again, or power-cycle the board"
             }
             Error::Failure { .. } => "try again, and power-cycle the board if it keeps failing",
-            Error::UnknownCode { .. } => {
-                "the firmware may be newer than this SDK: update the SDK"
-            }
+            Error::UnknownCode { .. } => "the firmware may be newer than this SDK: update the SDK",
             Error::NoResponse { .. } => {
                 "check that this is the RoverHat's port, the baud rate is 115200, no other \
                  program holds the port, the board is powered, and over BLE that it booted in \
@@ -311,7 +309,10 @@ mod tests {
         );
         assert!(matches!(e, Error::PermissionDenied { .. }));
         assert!(e.hint().unwrap_or("").contains("dialout"), "{e}");
-        assert!(!e.to_string().contains("dialout"), "Display stays short: {e}");
+        assert!(
+            !e.to_string().contains("dialout"),
+            "Display stays short: {e}"
+        );
         let e = Error::NoResponse {
             command: CommandId::Nop,
             link: "tcp 127.0.0.1:1".into(),

@@ -147,9 +147,7 @@ pub fn client_config(speed: f64) -> Config {
         1.0
     };
     let d = Config::default();
-    let scale = |x: Duration| {
-        Duration::try_from_secs_f64(x.as_secs_f64() / speed).unwrap_or(x)
-    };
+    let scale = |x: Duration| Duration::try_from_secs_f64(x.as_secs_f64() / speed).unwrap_or(x);
     Config {
         busy_wait: scale(d.busy_wait),
         busy_poll: scale(d.busy_poll).max(Duration::from_millis(1)),

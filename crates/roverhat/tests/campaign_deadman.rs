@@ -18,6 +18,13 @@
 //!
 //! Short variants run in `cargo test`; the long ones with `cargo test
 //! --release -p roverhat --test campaign_deadman -- --ignored --nocapture`.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
 
 use std::io::{self, Write};
 use std::sync::{Arc, Mutex};

@@ -21,6 +21,13 @@
 //! Short variants (200 trials per role) run in `cargo test`; the long ones
 //! (5000 per role) with `cargo test --release -p roverhat-sim --test
 //! campaign_link_loss -- --ignored --nocapture`.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
 
 use roverhat_firmware::{BleState, Role};
 use roverhat_protocol::command::{Command, Throttle};

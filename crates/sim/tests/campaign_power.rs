@@ -19,6 +19,13 @@
 //! The short variant (20 cuts) runs in `cargo test`; the long one (500)
 //! with `cargo test --release -p roverhat-sim --test campaign_power --
 //! --ignored --nocapture`.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

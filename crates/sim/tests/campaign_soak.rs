@@ -14,6 +14,13 @@
 //! The short variant runs one simulated minute in `cargo test`; the long
 //! one a simulated hour: `cargo test --release -p roverhat-sim --test
 //! campaign_soak -- --ignored --nocapture`.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
 
 use std::time::Instant;
 

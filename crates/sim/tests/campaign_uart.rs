@@ -28,6 +28,13 @@
 //! Short variants run in `cargo test`; the long ones (100 000 commands per
 //! setting) with `cargo test --release -p roverhat-sim --test campaign_uart
 //! -- --ignored --nocapture`.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
 
 use std::collections::HashSet;
 

@@ -240,7 +240,10 @@ mod tests {
             .connect()
             .unwrap_err();
         assert!(matches!(err, Error::Connect { .. }));
-        assert!(err.hint().unwrap_or("").contains("rover sim --tcp"), "{err}");
+        assert!(
+            err.hint().unwrap_or("").contains("rover sim --tcp"),
+            "{err}"
+        );
         assert_eq!(err.kind(), crate::ErrorKind::Transport);
     }
 }

@@ -2,7 +2,7 @@
 //! runs of the server at `--speed max` (with baud pacing and faults on the
 //! way to the host, so the seeded streams are exercised too).
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::time::Duration;

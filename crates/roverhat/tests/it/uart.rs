@@ -2,7 +2,7 @@
 //! command, every response code, stale input, id mismatches, drops,
 //! corruption, delays, reset windows and telemetry.
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

@@ -1,7 +1,7 @@
 //! The settings store through the device (D18), including a power cut at
 //! every single write step.
 
-mod common;
+use crate::common;
 
 use common::{Bench, NvmFault, NVM_LEN};
 use roverhat_firmware::hal::{RamNvm, NVM_WRITE_MAX};

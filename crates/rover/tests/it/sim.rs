@@ -1,7 +1,7 @@
 //! End-to-end tests of the twin from the command line: `--sim` as the
 //! link, `rover sim` serving it on TCP, and `rover demo`.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command as Process, Stdio};

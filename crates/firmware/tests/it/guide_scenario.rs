@@ -2,7 +2,7 @@
 //! over the UART one after another, with the motor state and timing each
 //! one must produce.
 
-mod common;
+use crate::common;
 
 use common::{hex, Bench};
 use roverhat_firmware::{Instant, Output, ResetCause};

@@ -1,7 +1,7 @@
 //! Arbitrary input sequences: nothing panics, nothing hangs, and the
 //! invariants of the calling rule hold.
 
-mod common;
+use crate::common;
 
 use common::{board, t};
 use proptest::prelude::*;

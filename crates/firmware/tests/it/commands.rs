@@ -1,6 +1,6 @@
 //! Every command over the UART: response codes, atomic validation, framing.
 
-mod common;
+use crate::common;
 
 use common::{t, Bench, NvmFault};
 use roverhat_firmware::settings::Settings;

@@ -3,7 +3,7 @@
 //! MODI and the TOF (D14), the NVM file across restarts (D18), CSA gains
 //! (D16), determinism.
 
-mod common;
+use crate::common;
 
 use common::*;
 use roverhat_firmware::Color::{Blue, Cyan, Green, Off};

@@ -2,7 +2,7 @@
 //! mailbox and command writes, Command Response notifications, stale and
 //! mangled notifications, telemetry pairing (D15) and link loss (D21).
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

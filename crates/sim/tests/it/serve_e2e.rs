@@ -3,7 +3,7 @@
 //! motors do what the frames say (currents with telemetry on, `motors`
 //! events in the trace), hosts come and go.
 
-mod common;
+use crate::common;
 
 use std::io::{Read, Write};
 use std::net::TcpStream;

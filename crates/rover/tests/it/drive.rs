@@ -5,7 +5,7 @@
 //!
 //! Every wait is bounded and every child is killed when a test fails.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};

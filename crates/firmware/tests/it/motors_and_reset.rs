@@ -1,6 +1,6 @@
 //! Motor timeouts (D8), the reset window (D10) and the power-on reset (D12).
 
-mod common;
+use crate::common;
 
 use common::{t, Bench};
 use roverhat_firmware::settings::Settings;

@@ -1,7 +1,7 @@
 //! Telemetry: off at boot (D13), the UART sensor block (D14), BLE
 //! notifications (D15), current clamping (D16).
 
-mod common;
+use crate::common;
 
 use common::{t, Bench};
 use roverhat_firmware::hal::{amps_to_code, ImuSample};

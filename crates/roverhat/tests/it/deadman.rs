@@ -1,6 +1,6 @@
 //! The dead-man helper against the fake device's 0x0014 timeouts (D8).
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

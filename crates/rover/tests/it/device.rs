@@ -2,7 +2,7 @@
 //! contract: the `rover` binary runs against the SDK's fake board served
 //! over TCP, as a script would run it against the simulator.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command as Process, Stdio};

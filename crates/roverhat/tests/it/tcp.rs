@@ -1,7 +1,7 @@
 //! The client over a real TCP socket on loopback, with the fake device
 //! served behind it (as `rover sim --tcp` serves the simulator).
 
-mod common;
+use crate::common;
 
 use std::io::{Read, Write};
 use std::net::TcpListener;

@@ -1,7 +1,7 @@
 //! BLE roles and LEDs (D19), driving from a game controller (D20), link loss
 //! (D21), the GATT profile (D22) and one state for two links (D24).
 
-mod common;
+use crate::common;
 
 use common::{t, Bench};
 use roverhat_firmware::settings::Bond;

@@ -1,0 +1,22 @@
+//! Integration tests of roverhat-firmware, in one test binary (one link on a
+//! 2-core machine instead of one a file). Each module was a file of its own;
+//! the fault campaigns (`campaign_*.rs`) stay separate binaries, run by
+//! `cargo xtask campaigns`.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::unreachable
+)]
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod ble;
+mod commands;
+mod guide_scenario;
+mod motors_and_reset;
+mod no_panic;
+mod nvm;
+mod telemetry;
