@@ -5,7 +5,9 @@
 //! flash = text + data (code, constants, initial values of statics) and
 //! RAM = data + bss (statics; the stack comes on top), read with
 //! `llvm-size`, then where the bytes come from and the largest symbols
-//! (`llvm-nm`). Fails when a budget is exceeded or cannot be checked.
+//! (`llvm-nm`). Then the same for the board image of
+//! `boards/qemu-mps2-an386` (the core with its drivers, as QEMU runs it).
+//! Fails when a budget is exceeded or cannot be checked.
 
 use crate::util;
 use anyhow::{bail, Context, Result};
@@ -97,6 +99,12 @@ pub fn run(args: &Args) -> Result<Option<Figures>> {
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     check(&f)?;
+    // The real image beside it: the core with its drivers on QEMU's
+    // mps2-an386 board (xtask/src/qemu.rs).
+    println!();
+    let board = crate::qemu::footprint(&size, args.top)?;
+    print(&board);
+    check(&board)?;
     Ok(Some(f))
 }
 

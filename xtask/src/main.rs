@@ -11,6 +11,7 @@ mod campaigns;
 mod ci;
 mod footprint;
 mod fuzz;
+mod qemu;
 mod tidy;
 mod util;
 
@@ -37,6 +38,12 @@ enum Task {
     Campaigns(campaigns::Args),
     /// Checks that docs and code agree (decision ids, command grammar).
     Tidy,
+    /// The firmware on QEMU's mps2-an386 board, UART0 on a pty linked at
+    /// --pty-link, until Ctrl-C.
+    Qemu(qemu::Args),
+    /// The end-to-end suite (crates/rover/tests/qemu.rs) against the
+    /// emulated board.
+    QemuTest(qemu::TestArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -48,5 +55,7 @@ fn main() -> anyhow::Result<()> {
         Task::Fuzz(args) => fuzz::run(&args),
         Task::Campaigns(args) => campaigns::run(&args),
         Task::Tidy => tidy::run(),
+        Task::Qemu(args) => qemu::run(&args),
+        Task::QemuTest(args) => qemu::test(&args),
     }
 }
