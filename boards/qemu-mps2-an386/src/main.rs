@@ -41,6 +41,7 @@ use static_cell::StaticCell;
 
 use roverhat_firmware::hal::Board;
 use roverhat_firmware::{ButtonState, Device, Input, Instant, Output, ResetCause};
+use roverhat_protocol::command::Throttle;
 use roverhat_protocol::frame::ResponseFrame;
 
 use crate::clock::{Clock, MAX_SLEEP_US, TICKS_PER_US};
@@ -109,6 +110,8 @@ fn main() -> ! {
     let mut trace = Trace(Uart::UART1);
     let start = clock.now();
     trace.reset(start, cause.unwrap_or(ResetCause::PowerOn));
+    // A reset leaves every motor output stopped.
+    trace.motors(start, [Throttle::ZERO; 4]);
 
     let board = Mps2 {
         model: Model::new(start),
