@@ -52,6 +52,9 @@ pub struct TestArgs {
     /// Keep the trace of the run in this file (else a temporary one).
     #[arg(long, value_name = "PATH")]
     pub trace: Option<PathBuf>,
+    /// More arguments for the test binary (after `--`), e.g. `--nocapture`.
+    #[arg(last = true)]
+    pub test_args: Vec<String>,
 }
 
 /// `cargo xtask qemu`: builds, starts, serves until a signal.
@@ -98,6 +101,7 @@ pub fn test(args: &TestArgs) -> Result<()> {
     util::run(
         util::cargo()
             .args(["test", "-p", "roverhat-cli", "--test", "qemu", "--", "--test-threads=1"])
+            .args(&args.test_args)
             .env("ROVERHAT_QEMU", "1")
             .env("ROVERHAT_QEMU_PORT", &link)
             .env("ROVERHAT_QEMU_TRACE", &trace),
@@ -194,6 +198,7 @@ impl Emulator {
             .open(&emu.pty)
             .with_context(|| format!("cannot open {}", emu.pty))?;
         emu._hold = Some(hold);
+        warm_up(&emu.pty)?;
         std::os::unix::fs::symlink(&emu.pty, link)
             .with_context(|| format!("cannot link {} to {}", link.display(), emu.pty))?;
         Ok(emu)
@@ -206,6 +211,59 @@ impl Drop for Emulator {
         let _ = self.child.wait();
         let _ = std::fs::remove_file(&self.link);
     }
+}
+
+/// One NOP (0x0016) frame: preamble, id, empty mailbox, XOR checksum.
+fn nop_frame() -> [u8; 27] {
+    let mut f = [0u8; 27];
+    f[..4].copy_from_slice(&[0xEF, 0xBE, 0xAD, 0xDE]);
+    f[4] = 0x16;
+    f[26] = f[4..26].iter().fold(0, |a, b| a ^ b);
+    f
+}
+
+/// Checks that the board answers a NOP before anyone else gets the link.
+///
+/// QEMU translates guest code the first time it runs it, and on a loaded
+/// machine that can hold up the first frame's bytes for longer than the
+/// 10 ms inter-byte timeout (D4); one exchange here pays that cost. Fails
+/// when the board does not answer within three tries of a second each.
+fn warm_up(pty: &str) -> Result<()> {
+    use std::io::{ErrorKind, Read, Write};
+    let mut port = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+        .open(pty)
+        .with_context(|| format!("cannot open {pty}"))?;
+    for _ in 0..3 {
+        port.write_all(&nop_frame())
+            .with_context(|| format!("cannot write to {pty}"))?;
+        let end = Instant::now() + Duration::from_secs(1);
+        let mut got = Vec::new();
+        let mut buf = [0u8; 64];
+        while Instant::now() < end {
+            match port.read(&mut buf) {
+                Ok(n) => got.extend_from_slice(&buf[..n]),
+                Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                Err(e) => return Err(e).with_context(|| format!("cannot read {pty}")),
+            }
+            if answered_nop(&got) {
+                return Ok(());
+            }
+        }
+    }
+    bail!("the emulated board did not answer a NOP on {pty} within 3 s")
+}
+
+/// Whether `bytes` hold a response frame to NOP (id 0x0016, SUCCESS).
+fn answered_nop(bytes: &[u8]) -> bool {
+    bytes.windows(39).any(|w| {
+        w[..8] == [0xEF, 0xBE, 0xAD, 0xDE, 0x16, 0x00, 0x00, 0x00]
+            && w[4..38].iter().fold(0, |a, b| a ^ b) == w[38]
+    })
 }
 
 /// Reads QEMU's output until it names UART0's terminal
@@ -260,6 +318,20 @@ fn pty_of(line: &str, label: &str) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nop_frames() {
+        let f = nop_frame();
+        assert_eq!(f[4..6], [0x16, 0x00]);
+        assert_eq!(f[26], 0x16, "the checksum of an empty mailbox is the id");
+        let mut answer = vec![0xAA; 3];
+        answer.extend_from_slice(&[0xEF, 0xBE, 0xAD, 0xDE, 0x16, 0x00, 0x00, 0x00]);
+        answer.extend_from_slice(&[0; 30]);
+        answer.push(0x16);
+        assert!(answered_nop(&answer));
+        *answer.last_mut().unwrap() = 0x17;
+        assert!(!answered_nop(&answer));
+    }
 
     #[test]
     fn qemu_pty_lines() {
