@@ -201,6 +201,8 @@ fn origin(name: &str) -> &'static str {
         "the Device<Board> static"
     } else if name.starts_with("footprint") {
         "example loop and stubs"
+    } else if name.starts_with("roverhat_qemu_mps2_an386") {
+        "board drivers, sensor model and loop"
     } else if name.contains("compiler_builtins")
         || name.starts_with("__aeabi")
         || ["memcpy", "memmove", "memset", "memcmp"]

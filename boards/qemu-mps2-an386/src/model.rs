@@ -47,8 +47,8 @@ impl Model {
             return;
         }
         self.now = now;
-        // Backward Euler of di/dt = (target - i) / tau: stable for any step.
-        let k = dt / (TAU_US + dt);
+        // The exact step of di/dt = (target - i) / tau, for any dt.
+        let k = 1.0 - libm::expf(-dt / TAU_US);
         for ((amps, throttle), gain) in self.amps.iter_mut().zip(self.throttle).zip(self.gain) {
             let target = f32::from(throttle.get()) / 100.0 * LOAD * gain.full_scale_amps();
             *amps += (target - *amps) * k;

@@ -33,7 +33,7 @@ use std::time::{Duration, Instant};
 use roverhat::transport::{SerialTransport, Transport};
 use roverhat_protocol::accumulator::{Feed, ResponseAccumulator};
 use roverhat_protocol::command::{
-    Command, Switch, Throttle, TimedThrottle, Timeout, MAILBOX_LEN,
+    Command, Peripheral, Switch, Throttle, TimedThrottle, Timeout, MAILBOX_LEN,
 };
 use roverhat_protocol::frame::{CommandFrame, ResponseFrame};
 use roverhat_protocol::{CommandId, ResponseCode};
@@ -454,4 +454,63 @@ fn the_reset_window_answers_busy_and_nop_and_telemetry_is_off_after_it() {
     );
     link.expect(Command::SetMotor2(t(10)), ResponseCode::Success);
     link.expect(Command::KillAll, ResponseCode::Success);
+}
+
+#[test]
+fn settings_survive_the_reset_and_modi_gates_the_tof() {
+    let Some((_g, b)) = take() else { return };
+    let mut link = Link::open(&b);
+    let modi = |state| Command::SetPeripheralState {
+        peripheral: Peripheral::Modi,
+        state,
+    };
+    let tof = |link: &mut Link| {
+        let r = link.expect(Command::ControlTelemetry(Switch::On), ResponseCode::Success);
+        assert_ne!(r.sensors.accel[2], 0, "telemetry on: {:?}", r.sensors);
+        r.sensors.tof_mm
+    };
+
+    // MODI on: stored (D18), applied at the reset 500 ms later (D10); the
+    // TOF then reads the model's fixed distance (D14).
+    let mark = link.trace.mark();
+    link.expect(modi(Switch::On), ResponseCode::Success);
+    link.wait_reset(mark, "settings_changed");
+    assert_eq!(tof(&mut link), 420);
+
+    // A System Reset restarts the chip; the setting survives it.
+    let mark = link.trace.mark();
+    link.expect(Command::SystemReset, ResponseCode::Success);
+    link.wait_reset(mark, "system_reset");
+    assert_eq!(tof(&mut link), 420, "MODI survives the reset (D18)");
+
+    // MODI off again: the TOF reads 0.
+    let mark = link.trace.mark();
+    link.expect(modi(Switch::Off), ResponseCode::Success);
+    link.wait_reset(mark, "settings_changed");
+    assert_eq!(tof(&mut link), 0);
+    link.expect(Command::ControlTelemetry(Switch::Off), ResponseCode::Success);
+}
+
+#[test]
+fn currents_follow_the_throttle_signed_within_full_scale() {
+    let Some((_g, b)) = take() else { return };
+    let mut link = Link::open(&b);
+    link.expect(Command::ControlTelemetry(Switch::On), ResponseCode::Success);
+    link.expect(
+        Command::SetAll([t(100), t(-50), t(0), t(25)]),
+        ResponseCode::Success,
+    );
+    std::thread::sleep(Duration::from_millis(400));
+    let c = link.expect(Command::Nop, ResponseCode::Success).sensors.currents;
+    // The model draws 80 % of the CSA full scale at 100 % (D16; the
+    // default gain's full scale is 0.825 A), settled after 8 time constants.
+    assert!(c[0] > 0.0 && c[1] < 0.0 && c[2] == 0.0 && c[3] > 0.0, "{c:?}");
+    assert!((c[0] - 0.66).abs() < 0.02, "{c:?}");
+    assert!((c[0] / c[1] + 2.0).abs() < 0.05, "proportional: {c:?}");
+    assert!((c[0] / c[3] - 4.0).abs() < 0.1, "proportional: {c:?}");
+    link.expect(Command::KillAll, ResponseCode::Success);
+    std::thread::sleep(Duration::from_millis(600));
+    let c = link.expect(Command::Nop, ResponseCode::Success).sensors.currents;
+    assert_eq!(c, [0.0; 4], "zero once stopped");
+    link.expect(Command::ControlTelemetry(Switch::Off), ResponseCode::Success);
 }
