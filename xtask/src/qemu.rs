@@ -100,7 +100,15 @@ pub fn test(args: &TestArgs) -> Result<()> {
     let _emu = Emulator::start(&elf, &link, Some(&trace))?;
     util::run(
         util::cargo()
-            .args(["test", "-p", "roverhat-cli", "--test", "qemu", "--", "--test-threads=1"])
+            .args([
+                "test",
+                "-p",
+                "roverhat-cli",
+                "--test",
+                "qemu",
+                "--",
+                "--test-threads=1",
+            ])
             .args(&args.test_args)
             .env("ROVERHAT_QEMU", "1")
             .env("ROVERHAT_QEMU_PORT", &link)
@@ -162,7 +170,10 @@ impl Emulator {
         if !util::have(QEMU) {
             bail!("{QEMU} not found: install it (Debian: apt-get install qemu-system-arm)");
         }
-        if link.symlink_metadata().is_ok_and(|m| m.file_type().is_symlink()) {
+        if link
+            .symlink_metadata()
+            .is_ok_and(|m| m.file_type().is_symlink())
+        {
             std::fs::remove_file(link)
                 .with_context(|| format!("cannot replace {}", link.display()))?;
         } else if link.exists() {
@@ -182,7 +193,9 @@ impl Emulator {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         eprintln!("$ {}", util::show(&cmd));
-        let child = cmd.spawn().with_context(|| format!("cannot start {QEMU}"))?;
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("cannot start {QEMU}"))?;
         // From here on, dropping `emu` on an error stops QEMU.
         let mut emu = Emulator {
             child,
@@ -271,8 +284,14 @@ fn answered_nop(bytes: &[u8]) -> bool {
 fn wait_for_pty(child: &mut Child) -> Result<String> {
     let (tx, rx) = mpsc::channel();
     for out in [
-        child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
-        child.stderr.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+        child
+            .stdout
+            .take()
+            .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+        child
+            .stderr
+            .take()
+            .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
     ]
     .into_iter()
     .flatten()
@@ -336,11 +355,17 @@ mod tests {
     #[test]
     fn qemu_pty_lines() {
         assert_eq!(
-            pty_of("char device redirected to /dev/pts/7 (label uart0)", "uart0"),
+            pty_of(
+                "char device redirected to /dev/pts/7 (label uart0)",
+                "uart0"
+            ),
             Some("/dev/pts/7".into())
         );
         assert_eq!(
-            pty_of("char device redirected to /dev/pts/7 (label uart1)", "uart0"),
+            pty_of(
+                "char device redirected to /dev/pts/7 (label uart1)",
+                "uart0"
+            ),
             None
         );
         assert_eq!(pty_of("qemu-system-arm: warning", "uart0"), None);

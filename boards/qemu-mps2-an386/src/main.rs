@@ -1,4 +1,4 @@
-//! The RoverHatGen2 firmware core on QEMU's `mps2-an386` (Cortex-M4F).
+//! The `RoverHatGen2` firmware core on QEMU's `mps2-an386` (Cortex-M4F).
 //!
 //! The unchanged [`roverhat_firmware::Device`] runs on emulated hardware:
 //!
@@ -102,6 +102,8 @@ impl Board for Mps2 {
 
 #[entry]
 fn main() -> ! {
+    // In a static, so the RAM figure of the image counts the device.
+    static DEVICE: StaticCell<Device<Mps2>> = StaticCell::new();
     // SAFETY: the first and only call, before any other code runs.
     let (nvm, cause) = unsafe { Persistent::take() };
     let mut clock = Clock::start(Timer::TIMER0);
@@ -117,8 +119,6 @@ fn main() -> ! {
         model: Model::new(start),
         nvm,
     };
-    // In a static, so the RAM figure of the image counts the device.
-    static DEVICE: StaticCell<Device<Mps2>> = StaticCell::new();
     let dev = DEVICE.init(Device::new(board, start, ButtonState::Released));
     // SAFETY: the handler (DefaultHandler below) and the state it shares
     // (RX, behind a critical-section mutex) are ready before the lines are
@@ -188,7 +188,9 @@ fn take_rx(buf: &mut [u8]) -> usize {
 fn sleep(clock: &mut Clock, wake: Option<Instant>) {
     let now = clock.now();
     let us = wake
-        .map_or(MAX_SLEEP_US, |at| at.saturating_duration_since(now).as_micros())
+        .map_or(MAX_SLEEP_US, |at| {
+            at.saturating_duration_since(now).as_micros()
+        })
         .min(MAX_SLEEP_US);
     if us == 0 {
         return;

@@ -42,6 +42,8 @@ impl Model {
 
     /// Moves the currents on to `now`.
     pub fn advance(&mut self, now: Instant) {
+        // Steps are at most the 10 s sleep; f32 is exact far beyond that.
+        #[allow(clippy::cast_precision_loss)]
         let dt = now.saturating_duration_since(self.now).as_micros() as f32;
         if dt <= 0.0 {
             return;

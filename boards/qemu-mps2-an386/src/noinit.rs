@@ -101,13 +101,19 @@ impl Nvm for Persistent {
 
     fn read(&mut self, offset: usize, buf: &mut [u8]) -> Result<(), ErrorKind> {
         let end = offset.checked_add(buf.len()).ok_or(ErrorKind::OutOfRange)?;
-        let src = self.region.nvm.get(offset..end).ok_or(ErrorKind::OutOfRange)?;
+        let src = self
+            .region
+            .nvm
+            .get(offset..end)
+            .ok_or(ErrorKind::OutOfRange)?;
         buf.copy_from_slice(src);
         Ok(())
     }
 
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<(), ErrorKind> {
-        let end = offset.checked_add(data.len()).ok_or(ErrorKind::OutOfRange)?;
+        let end = offset
+            .checked_add(data.len())
+            .ok_or(ErrorKind::OutOfRange)?;
         let dst = self
             .region
             .nvm

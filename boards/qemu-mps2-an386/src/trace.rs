@@ -39,12 +39,12 @@ impl fmt::Display for Ms {
 
 impl Trace {
     /// `motors`: the applied throttles of motors 1..=4.
-    pub fn motors(&mut self, t: Instant, m: [Throttle; 4]) {
-        let [a, b, c, d] = m.map(Throttle::get);
+    pub fn motors(&mut self, at: Instant, throttle: [Throttle; 4]) {
+        let [m1, m2, m3, m4] = throttle.map(Throttle::get);
         let _ = writeln!(
             self,
-            "{{\"t_ms\":{},\"event\":\"motors\",\"throttle\":[{a},{b},{c},{d}]}}",
-            Ms(t)
+            "{{\"t_ms\":{},\"event\":\"motors\",\"throttle\":[{m1},{m2},{m3},{m4}]}}",
+            Ms(at)
         );
     }
 

@@ -222,7 +222,9 @@ fn t(p: i64) -> Throttle {
 /// Holds the board for one test.
 fn take() -> Option<(std::sync::MutexGuard<'static, ()>, Board)> {
     let b = board()?;
-    let guard = BOARD.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let guard = BOARD
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     Some((guard, b))
 }
 
@@ -285,7 +287,10 @@ fn rover_ping_and_throttle() {
         .collect();
     assert_eq!(
         motors,
-        vec![serde_json::json!([50, 0, 0, 0]), serde_json::json!([0, 0, 0, 0])]
+        vec![
+            serde_json::json!([50, 0, 0, 0]),
+            serde_json::json!([0, 0, 0, 0])
+        ]
     );
 }
 
@@ -324,7 +329,8 @@ fn every_guide_example_frame_answers_success() {
 fn unknown_id_is_inv_cmd_and_throttle_101_is_inv_param_with_no_motor_moved() {
     let Some((_g, b)) = take() else { return };
     let mut link = Link::open(&b);
-    let r = link.ask_bytes(&CommandFrame::new(CommandId::from(0x0042), [0; MAILBOX_LEN]).to_bytes());
+    let r =
+        link.ask_bytes(&CommandFrame::new(CommandId::from(0x0042), [0; MAILBOX_LEN]).to_bytes());
     assert_eq!(
         (r.command_id, r.code),
         (CommandId::from(0x0042), ResponseCode::InvCmd)
@@ -347,7 +353,10 @@ fn unknown_id_is_inv_cmd_and_throttle_101_is_inv_param_with_no_motor_moved() {
     assert_eq!(link.trace.events(mark, "motors"), Vec::<Value>::new());
     let responses = link.trace.events(mark, "response");
     assert_eq!(responses.len(), 2, "{responses:?}");
-    assert!(responses.iter().all(|r| r["code"] == 0x00FD), "{responses:?}");
+    assert!(
+        responses.iter().all(|r| r["code"] == 0x00FD),
+        "{responses:?}"
+    );
 }
 
 #[test]
@@ -388,7 +397,11 @@ fn a_partial_frame_is_discarded_after_the_inter_byte_timeout() {
     assert!(link.trace.drops(mark, "timeout") >= 1, "no D4 discard");
     let r = link.expect(Command::Nop, ResponseCode::Success);
     assert_eq!(r.command_id, CommandId::Nop);
-    assert_eq!(link.response(Duration::from_millis(100)), None, "one answer only");
+    assert_eq!(
+        link.response(Duration::from_millis(100)),
+        None,
+        "one answer only"
+    );
     assert_eq!(link.trace.events(mark, "motors"), Vec::<Value>::new());
 }
 
@@ -446,10 +459,16 @@ fn the_reset_window_answers_busy_and_nop_and_telemetry_is_off_after_it() {
 
     // After the power-on reset (D12): motors stopped, telemetry off.
     let r = link.expect(Command::Nop, ResponseCode::Success);
-    assert_eq!(r.sensors, Default::default(), "telemetry is off after a reset");
+    assert_eq!(
+        r.sensors,
+        Default::default(),
+        "telemetry is off after a reset"
+    );
     let motors = link.trace.events(mark, "motors");
     assert!(
-        motors.iter().all(|m| m["throttle"] == serde_json::json!([0, 0, 0, 0])),
+        motors
+            .iter()
+            .all(|m| m["throttle"] == serde_json::json!([0, 0, 0, 0])),
         "{motors:?}"
     );
     link.expect(Command::SetMotor2(t(10)), ResponseCode::Success);
@@ -488,7 +507,10 @@ fn settings_survive_the_reset_and_modi_gates_the_tof() {
     link.expect(modi(Switch::Off), ResponseCode::Success);
     link.wait_reset(mark, "settings_changed");
     assert_eq!(tof(&mut link), 0);
-    link.expect(Command::ControlTelemetry(Switch::Off), ResponseCode::Success);
+    link.expect(
+        Command::ControlTelemetry(Switch::Off),
+        ResponseCode::Success,
+    );
 }
 
 #[test]
@@ -501,16 +523,28 @@ fn currents_follow_the_throttle_signed_within_full_scale() {
         ResponseCode::Success,
     );
     std::thread::sleep(Duration::from_millis(400));
-    let c = link.expect(Command::Nop, ResponseCode::Success).sensors.currents;
+    let c = link
+        .expect(Command::Nop, ResponseCode::Success)
+        .sensors
+        .currents;
     // The model draws 80 % of the CSA full scale at 100 % (D16; the
     // default gain's full scale is 0.825 A), settled after 8 time constants.
-    assert!(c[0] > 0.0 && c[1] < 0.0 && c[2] == 0.0 && c[3] > 0.0, "{c:?}");
+    assert!(
+        c[0] > 0.0 && c[1] < 0.0 && c[2] == 0.0 && c[3] > 0.0,
+        "{c:?}"
+    );
     assert!((c[0] - 0.66).abs() < 0.02, "{c:?}");
     assert!((c[0] / c[1] + 2.0).abs() < 0.05, "proportional: {c:?}");
     assert!((c[0] / c[3] - 4.0).abs() < 0.1, "proportional: {c:?}");
     link.expect(Command::KillAll, ResponseCode::Success);
     std::thread::sleep(Duration::from_millis(600));
-    let c = link.expect(Command::Nop, ResponseCode::Success).sensors.currents;
+    let c = link
+        .expect(Command::Nop, ResponseCode::Success)
+        .sensors
+        .currents;
     assert_eq!(c, [0.0; 4], "zero once stopped");
-    link.expect(Command::ControlTelemetry(Switch::Off), ResponseCode::Success);
+    link.expect(
+        Command::ControlTelemetry(Switch::Off),
+        ResponseCode::Success,
+    );
 }
