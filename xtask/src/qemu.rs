@@ -77,6 +77,11 @@ pub fn run(args: &Args) -> Result<()> {
     );
     while !stop.load(Ordering::SeqCst) {
         if let Some(status) = emu.child.try_wait()? {
+            // Ctrl-C in a terminal reaches QEMU too; only an exit without
+            // a signal to us is a failure.
+            if stop.load(Ordering::SeqCst) {
+                break;
+            }
             bail!("{QEMU} ended on its own ({status})");
         }
         std::thread::sleep(Duration::from_millis(50));
