@@ -18,3 +18,4 @@ mod device;
 mod drive;
 mod session;
 mod sim;
+mod qemu;
