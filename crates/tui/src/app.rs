@@ -243,7 +243,7 @@ impl App {
 mod tests {
     use super::*;
     use crate::event::Modifiers;
-    use crate::teleop::Sticks;
+    use crate::event::Sticks;
     use roverhat_protocol::command::Throttle;
 
     fn ms(v: u64) -> Duration {

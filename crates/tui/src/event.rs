@@ -10,7 +10,43 @@
 //! [`TerminalGuard::with_key_releases`](crate::TerminalGuard::with_key_releases));
 //! the teleop works without it by letting a drive key expire.
 
-use crate::teleop::Sticks;
+use roverhat_protocol::command::{stick_throttle, DeadZones, Throttle};
+
+/// The four stick axes of a game controller, raw int16, up and right
+/// positive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Sticks {
+    /// Left stick X.
+    pub lx: i16,
+    /// Left stick Y.
+    pub ly: i16,
+    /// Right stick X.
+    pub rx: i16,
+    /// Right stick Y.
+    pub ry: i16,
+}
+
+impl Sticks {
+    /// Sticks at rest.
+    pub const CENTRED: Sticks = Sticks {
+        lx: 0,
+        ly: 0,
+        rx: 0,
+        ry: 0,
+    };
+
+    /// The sticks after the dead zones of D20, as throttles: left X, left
+    /// Y, right X, right Y.
+    #[must_use]
+    pub fn throttles(&self, dz: &DeadZones) -> [Throttle; 4] {
+        [
+            stick_throttle(self.lx, dz.left_x),
+            stick_throttle(self.ly, dz.left_y),
+            stick_throttle(self.rx, dz.right_x),
+            stick_throttle(self.ry, dz.right_y),
+        ]
+    }
+}
 
 /// One input to [`App::handle_event`](crate::App::handle_event).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

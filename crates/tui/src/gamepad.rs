@@ -28,7 +28,7 @@
 use gilrs::{Axis, Button, EventType, GamepadId, Gilrs, GilrsBuilder};
 
 use crate::event::Event;
-use crate::teleop::Sticks;
+use crate::event::Sticks;
 
 /// Why the controller input could not start.
 #[derive(Debug, Clone, PartialEq, Eq)]

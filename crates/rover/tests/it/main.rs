@@ -16,6 +16,6 @@ mod common;
 mod cli;
 mod device;
 mod drive;
+mod qemu;
 mod session;
 mod sim;
-mod qemu;
