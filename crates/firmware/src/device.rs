@@ -13,7 +13,8 @@ use roverhat_protocol::accumulator::{CommandAccumulator, Feed};
 use roverhat_protocol::ble::{
     parse_command_write, parse_mailbox_write, CommandResponse, Telemetry,
 };
-use roverhat_protocol::command::{Command, Mailbox, Motor, Switch, Throttle, Timeout, MAILBOX_LEN};
+use roverhat_protocol::command::{Command, Mailbox, Motor, Switch, Throttle, MAILBOX_LEN};
+use roverhat_protocol::effect::motor_effect;
 use roverhat_protocol::frame::{ResponseFrame, SensorBlock};
 use roverhat_protocol::{CommandId, Error as WireError, ResponseCode};
 
@@ -21,10 +22,7 @@ use roverhat_protocol::{CommandId, Error as WireError, ResponseCode};
 pub const OUTPUT_CAPACITY: usize = 32;
 /// Free queue slots a command needs to be accepted (response, motors, NVM).
 const COMMAND_HEADROOM: usize = 3;
-/// Delay from a successful Set Peripheral State / Set CSA Gains to the reset (D10).
-pub const SETTINGS_RESET_MS: u64 = 500;
-/// Delay from System Reset to the reset (D10).
-pub const SYSTEM_RESET_MS: u64 = 1000;
+pub use roverhat_protocol::effect::{SETTINGS_RESET_MS, SYSTEM_RESET_MS};
 /// Telemetry interval (D15).
 pub const TELEMETRY_PERIOD_MS: u64 = 1000;
 /// Delay from packet id 1 to packet id 2 of one interval (D15).
@@ -137,15 +135,6 @@ fn bump(c: &mut u32) {
 }
 
 pub use roverhat_protocol::command::stick_throttle;
-
-/// Sets motor `i` in `m` and disarms its timeout (D8: a new throttle
-/// replaces a pending timeout).
-fn set_motor(m: &mut [Throttle; 4], timers: &mut Timers, i: u8, t: Throttle) {
-    if let Some(slot) = m.get_mut(usize::from(i)) {
-        *slot = t;
-    }
-    timers.clear(Timer::Motor(i));
-}
 
 fn dead_zone(v: i16, dz: u16) -> i16 {
     if i32::from(v).unsigned_abs() <= u32::from(dz) {
@@ -590,78 +579,62 @@ impl<B: Board> Device<B> {
             // D6: nothing has changed yet.
             Err(_) => return ResponseCode::InvParam,
         };
+        // The motors first (D8); `set_motors` reports only a change.
         let mut m = self.motors;
-        let timers = &mut self.timers;
+        for ((i, slot), effect) in (0u8..).zip(&mut m).zip(motor_effect(&cmd)) {
+            let Some(t) = effect.throttle() else { continue };
+            // D8: a new throttle replaces a pending timeout.
+            *slot = t;
+            self.timers.clear(Timer::Motor(i));
+            if let Some(ms) = effect.timeout() {
+                let at = self.now + Duration::from_millis(u64::from(ms.get()));
+                self.timers.arm(Timer::Motor(i), at);
+            }
+        }
+        self.set_motors(m);
         match cmd {
-            Command::SetMotor1(t) => set_motor(&mut m, timers, 0, t),
-            Command::SetMotor2(t) => set_motor(&mut m, timers, 1, t),
-            Command::SetMotor3(t) => set_motor(&mut m, timers, 2, t),
-            Command::SetMotor4(t) => set_motor(&mut m, timers, 3, t),
-            Command::SetMotors12([a, b]) => {
-                set_motor(&mut m, timers, 0, a);
-                set_motor(&mut m, timers, 1, b);
-            }
-            Command::SetMotors34([a, b]) => {
-                set_motor(&mut m, timers, 2, a);
-                set_motor(&mut m, timers, 3, b);
-            }
-            Command::SetAll(ts) => {
-                for (i, t) in (0u8..).zip(ts) {
-                    set_motor(&mut m, timers, i, t);
-                }
-            }
-            Command::KillAll => {
-                for i in 0..4 {
-                    set_motor(&mut m, timers, i, Throttle::ZERO);
-                }
-            }
-            Command::SetAllFinite(entries) => {
-                for (i, e) in (0u8..).zip(entries) {
-                    match e.timeout {
-                        Timeout::Unchanged => {}
-                        Timeout::Forever => set_motor(&mut m, timers, i, e.throttle),
-                        Timeout::After(ms) => {
-                            set_motor(&mut m, timers, i, e.throttle);
-                            let at = self.now + Duration::from_millis(u64::from(ms.get()));
-                            timers.arm(Timer::Motor(i), at);
-                        }
-                    }
-                }
-            }
             Command::SystemReset => {
                 self.schedule_reset(ResetCause::SystemReset, SYSTEM_RESET_MS);
-                return ResponseCode::Success;
+                ResponseCode::Success
             }
-            Command::Nop => return ResponseCode::Success,
+            // Carried out above.
+            Command::SetMotor1(_)
+            | Command::SetMotor2(_)
+            | Command::SetMotor3(_)
+            | Command::SetMotor4(_)
+            | Command::SetMotors12(_)
+            | Command::SetMotors34(_)
+            | Command::SetAll(_)
+            | Command::SetAllFinite(_)
+            | Command::KillAll
+            | Command::Nop => ResponseCode::Success,
             Command::ControlTelemetry(s) => {
                 self.telemetry = s;
                 self.update_telemetry_schedule();
-                return ResponseCode::Success;
+                ResponseCode::Success
             }
             Command::SetDeadZones(dz) => {
                 let mut new = self.stored;
                 new.dead_zones = dz;
-                return match self.store(new) {
+                match self.store(new) {
                     Ok(()) => {
                         self.active.dead_zones = dz;
                         ResponseCode::Success
                     }
                     Err(()) => ResponseCode::Failure,
-                };
+                }
             }
             Command::SetPeripheralState { state, .. } => {
                 let mut new = self.stored;
                 new.modi = state;
-                return self.store_and_reset(new);
+                self.store_and_reset(new)
             }
             Command::SetCsaGains(gains) => {
                 let mut new = self.stored;
                 new.gains = gains;
-                return self.store_and_reset(new);
+                self.store_and_reset(new)
             }
         }
-        self.set_motors(m);
-        ResponseCode::Success
     }
 
     fn schedule_reset(&mut self, cause: ResetCause, ms: u64) {

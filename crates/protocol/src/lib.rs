@@ -10,6 +10,8 @@
 //!   the firmware answers `INV_PARAM` from (D6-D9).
 //! - [`frame`]: the 27-byte UART command frame and the 39-byte response frame
 //!   with its sensor block, and the XOR-8 CRC of D1.
+//! - [`effect`]: what each command does to each motor (D8), and which
+//!   commands schedule a reset (D10).
 //! - [`accumulator`]: streaming reassembly of frames from a byte stream, with
 //!   resynchronisation per D3 and the inter-byte timeout of D4.
 //! - [`ble`]: the 20-byte telemetry notifications (D15) and the GATT
@@ -60,6 +62,7 @@ pub mod accumulator;
 pub mod ble;
 pub mod command;
 pub mod crc;
+pub mod effect;
 mod error;
 pub mod frame;
 pub mod ids;

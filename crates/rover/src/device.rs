@@ -22,7 +22,7 @@
 
 use clap::{Args, Subcommand};
 use roverhat::{Error, Reply, Rover};
-use roverhat_protocol::{CommandId, ResponseCode};
+use roverhat_protocol::ResponseCode;
 use serde_json::{json, Map, Value};
 
 use crate::link::LinkArgs;
@@ -165,14 +165,7 @@ pub fn device_code(e: &Error) -> Option<ResponseCode> {
 }
 
 /// Milliseconds from a successful answer to the reset it schedules (D10).
-#[must_use]
-pub fn reset_after_ms(id: CommandId) -> Option<u64> {
-    match id {
-        CommandId::SystemReset => Some(1000),
-        CommandId::SetPeripheralState | CommandId::SetCsaGains => Some(500),
-        _ => None,
-    }
-}
+pub use roverhat::protocol::effect::reset_after_ms;
 
 fn reply_text(req: &Request, reply: &Reply) -> String {
     let id = req.command_id();

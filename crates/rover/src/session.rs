@@ -61,8 +61,9 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+use roverhat::protocol::effect;
 use roverhat::sim::{Color, Role, SimHandle};
-use roverhat::{Command, CsaGain, Error, LinkKind, Reading, Rover, Switch, Throttle, Timeout};
+use roverhat::{Command, CsaGain, Error, LinkKind, Reading, Rover, Switch, Throttle};
 use roverhat_tui::{Action, App, BleRole, DeviceInfo, Event, KeyCode, KeyKind, Rgb, Sample};
 use roverhat_tui::{LinkStats as TuiStats, Teleop, TeleopConfig};
 
@@ -159,7 +160,9 @@ pub struct Sent {
 }
 
 /// The throttles last commanded, with the board's timeouts applied
-/// (D8): what the motors should be doing by what was sent.
+/// (D8) and its resets (D10, D12): what the motors should be doing by
+/// what was sent. Each command's effect comes from
+/// [`roverhat::protocol::effect`], the model the firmware runs.
 ///
 /// ```
 /// use std::time::Duration;
@@ -177,68 +180,74 @@ pub struct Sent {
 pub struct Commanded {
     throttle: [Throttle; 4],
     expires: [Option<Duration>; 4],
+    /// When the reset a command scheduled happens.
+    reset_at: Option<Duration>,
+    settings_reset_delay: Duration,
+    system_reset_delay: Duration,
 }
 
 impl Default for Commanded {
+    /// Motors stopped, with the board's reset delays (D10).
     fn default() -> Self {
-        Commanded {
-            throttle: [Throttle::ZERO; 4],
-            expires: [None; 4],
-        }
+        Commanded::with_reset_delays(
+            Duration::from_millis(effect::SETTINGS_RESET_MS),
+            Duration::from_millis(effect::SYSTEM_RESET_MS),
+        )
     }
 }
 
 impl Commanded {
-    /// Takes `command`, answered `SUCCESS` at `now`, into account.
-    pub fn apply(&mut self, now: Duration, command: &Command) {
-        let mut set = |i: usize, t: Throttle, until: Option<Duration>| {
-            if let (Some(slot), Some(e)) = (self.throttle.get_mut(i), self.expires.get_mut(i)) {
-                (*slot, *e) = (t, until);
-            }
-        };
-        match *command {
-            Command::SetMotor1(t) => set(0, t, None),
-            Command::SetMotor2(t) => set(1, t, None),
-            Command::SetMotor3(t) => set(2, t, None),
-            Command::SetMotor4(t) => set(3, t, None),
-            Command::SetMotors12([a, b]) => {
-                set(0, a, None);
-                set(1, b, None);
-            }
-            Command::SetMotors34([a, b]) => {
-                set(2, a, None);
-                set(3, b, None);
-            }
-            Command::SetAll(ts) => {
-                for (i, t) in ts.into_iter().enumerate() {
-                    set(i, t, None);
-                }
-            }
-            Command::SetAllFinite(ms) => {
-                for (i, m) in ms.into_iter().enumerate() {
-                    match m.timeout {
-                        Timeout::Unchanged => {}
-                        Timeout::Forever => set(i, m.throttle, None),
-                        Timeout::After(ms) => set(
-                            i,
-                            m.throttle,
-                            Some(now + Duration::from_millis(u64::from(ms.get()))),
-                        ),
-                    }
-                }
-            }
-            // A reset stops every motor too (D12).
-            Command::KillAll
-            | Command::SystemReset
-            | Command::SetPeripheralState { .. }
-            | Command::SetCsaGains(_) => *self = Commanded::default(),
-            Command::Nop | Command::SetDeadZones(_) | Command::ControlTelemetry(_) => {}
+    /// Motors stopped, for a board that resets `settings` after Set
+    /// Peripheral State or Set Motor CSA Gains and `system` after System
+    /// Reset (the board's are 500 ms and 1 s, D10; a twin run faster
+    /// than real time has shorter ones).
+    #[must_use]
+    pub fn with_reset_delays(settings: Duration, system: Duration) -> Commanded {
+        Commanded {
+            throttle: [Throttle::ZERO; 4],
+            expires: [None; 4],
+            reset_at: None,
+            settings_reset_delay: settings,
+            system_reset_delay: system,
         }
     }
 
-    /// The throttles at `now`, timeouts run out.
+    /// Takes `command`, answered `SUCCESS` at `now`, into account. A
+    /// command that schedules a reset leaves the motors running until the
+    /// reset happens (D10); the reset stops them (D12).
+    pub fn apply(&mut self, now: Duration, command: &Command) {
+        let _ = self.at(now);
+        for ((slot, expires), e) in self
+            .throttle
+            .iter_mut()
+            .zip(self.expires.iter_mut())
+            .zip(effect::motor_effect(command))
+        {
+            if let Some(t) = e.throttle() {
+                *slot = t;
+                *expires = e
+                    .timeout()
+                    .map(|ms| now + Duration::from_millis(u64::from(ms.get())));
+            }
+        }
+        let delay = match effect::reset_after_ms(command.id()) {
+            Some(effect::SYSTEM_RESET_MS) => Some(self.system_reset_delay),
+            Some(_) => Some(self.settings_reset_delay),
+            None => None,
+        };
+        if let Some(d) = delay {
+            self.reset_at.get_or_insert(now + d);
+        }
+    }
+
+    /// The throttles at `now`, timeouts run out and a pending reset done.
     #[must_use]
     pub fn at(&mut self, now: Duration) -> [Throttle; 4] {
+        if self.reset_at.is_some_and(|r| now >= r) {
+            self.reset_at = None;
+            self.throttle = [Throttle::ZERO; 4];
+            self.expires = [None; 4];
+        }
         for (t, e) in self.throttle.iter_mut().zip(self.expires.iter_mut()) {
             if e.is_some_and(|e| now >= e) {
                 (*t, *e) = (Throttle::ZERO, None);
@@ -333,13 +342,15 @@ impl Session {
     /// behind `rover`, if it is one (for the role, LEDs and gains).
     #[must_use]
     pub fn new(rover: Rover, twin: Option<SimHandle>, app: App, config: SessionConfig) -> Session {
+        let c = rover.config();
+        let commanded = Commanded::with_reset_delays(c.settings_reset_delay, c.system_reset_delay);
         Session {
             rover,
             twin,
             app,
             config,
             start: Instant::now(),
-            commanded: Commanded::default(),
+            commanded,
             gains: [CsaGain::default(); 4],
             next_poll: Duration::ZERO,
             telemetry_on: false,
@@ -689,7 +700,7 @@ impl Drop for Session {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use roverhat::{Millis, TimedThrottle};
+    use roverhat::{Millis, TimedThrottle, Timeout};
 
     fn ms(v: u64) -> Duration {
         Duration::from_millis(v)
@@ -723,6 +734,39 @@ mod tests {
         c.apply(ms(600), &Command::SetMotors34([t(-3), t(-4)]));
         c.apply(ms(600), &Command::SetMotor1(t(9)));
         assert_eq!(c.at(ms(601)).map(Throttle::get), [9, 2, -3, -4]);
+    }
+
+    #[test]
+    fn commanded_keeps_driving_until_the_reset_happens() {
+        // D10: the motors keep their state through the reset window; the
+        // reset itself stops them (D12).
+        let t = |p| Throttle::new(p).unwrap();
+        let mut c = Commanded::default();
+        c.apply(ms(0), &Command::SetAll([t(30); 4]));
+        c.apply(ms(100), &Command::SystemReset);
+        assert_eq!(c.at(ms(1099)).map(Throttle::get), [30; 4]);
+        assert_eq!(c.at(ms(1100)), [Throttle::ZERO; 4]);
+        // A settings command: 500 ms, or the delays the client was given.
+        let mut c = Commanded::with_reset_delays(ms(50), ms(100));
+        c.apply(ms(0), &Command::SetMotor2(t(-40)));
+        c.apply(ms(10), &Command::SetCsaGains([CsaGain::G1; 4]));
+        assert_eq!(c.at(ms(59)).map(Throttle::get), [0, -40, 0, 0]);
+        // A throttle accepted after the reset drives again.
+        c.apply(ms(70), &Command::SetMotor1(t(5)));
+        assert_eq!(c.at(ms(70)).map(Throttle::get), [5, 0, 0, 0]);
+        // Kill inside the window stops at once; the reset still comes.
+        let mut c = Commanded::default();
+        c.apply(ms(0), &Command::SetAll([t(30); 4]));
+        c.apply(
+            ms(0),
+            &Command::SetPeripheralState {
+                peripheral: roverhat::Peripheral::Modi,
+                state: Switch::On,
+            },
+        );
+        c.apply(ms(10), &Command::KillAll);
+        assert_eq!(c.at(ms(10)), [Throttle::ZERO; 4]);
+        assert_eq!(c.at(ms(500)), [Throttle::ZERO; 4]);
     }
 
     #[test]
