@@ -9,6 +9,7 @@ use crate::queue::Ring;
 use crate::settings::{self, Settings, SlotInfo};
 use crate::time::{Duration, Instant};
 use crate::timers::{Timer, Timers};
+use crate::timing::Timing;
 use roverhat_protocol::accumulator::{CommandAccumulator, Feed};
 use roverhat_protocol::ble::{
     parse_command_write, parse_mailbox_write, CommandResponse, Telemetry,
@@ -22,11 +23,8 @@ use roverhat_protocol::{CommandId, Error as WireError, ResponseCode};
 pub const OUTPUT_CAPACITY: usize = 32;
 /// Free queue slots a command needs to be accepted (response, motors, NVM).
 const COMMAND_HEADROOM: usize = 3;
+pub use crate::timing::{TELEMETRY_GAP_MS, TELEMETRY_PERIOD_MS};
 pub use roverhat_protocol::effect::{SETTINGS_RESET_MS, SYSTEM_RESET_MS};
-/// Telemetry interval (D15).
-pub const TELEMETRY_PERIOD_MS: u64 = 1000;
-/// Delay from packet id 1 to packet id 2 of one interval (D15).
-pub const TELEMETRY_GAP_MS: u64 = 100;
 /// Delay before the radio is started again after it stopped without a link.
 pub const RADIO_RETRY_MS: u64 = 1000;
 
@@ -171,6 +169,7 @@ pub struct Device<B: Board> {
     motors_dirty: bool,
     leds_dirty: bool,
     counters: Counters,
+    timing: Timing,
 }
 
 impl<B: Board> Device<B> {
@@ -202,6 +201,7 @@ impl<B: Board> Device<B> {
             motors_dirty: false,
             leds_dirty: false,
             counters: Counters::default(),
+            timing: Timing::BOARD,
         };
         dev.power_on_reset(ResetCause::PowerOn);
         dev
@@ -267,6 +267,18 @@ impl<B: Board> Device<B> {
     pub fn reset(&mut self, now: Instant) {
         self.now = self.now.max(now);
         self.power_on_reset(ResetCause::External);
+    }
+
+    /// Changes the reset and telemetry delays from now on (the board's are
+    /// [`Timing::BOARD`]); windows already open keep their end.
+    pub fn set_timing(&mut self, timing: Timing) {
+        self.timing = timing;
+    }
+
+    /// The reset and telemetry delays.
+    #[must_use]
+    pub fn timing(&self) -> Timing {
+        self.timing
     }
 
     /// The board.
@@ -594,7 +606,7 @@ impl<B: Board> Device<B> {
         self.set_motors(m);
         match cmd {
             Command::SystemReset => {
-                self.schedule_reset(ResetCause::SystemReset, SYSTEM_RESET_MS);
+                self.schedule_reset(ResetCause::SystemReset, self.timing.system_reset_ms);
                 ResponseCode::Success
             }
             // Carried out above.
@@ -646,7 +658,7 @@ impl<B: Board> Device<B> {
     fn store_and_reset(&mut self, new: Settings) -> ResponseCode {
         match self.store(new) {
             Ok(()) => {
-                self.schedule_reset(ResetCause::SettingsChanged, SETTINGS_RESET_MS);
+                self.schedule_reset(ResetCause::SettingsChanged, self.timing.settings_reset_ms);
                 ResponseCode::Success
             }
             Err(()) => ResponseCode::Failure,
@@ -739,7 +751,7 @@ impl<B: Board> Device<B> {
         if self.telemetry_active() {
             if self.timers.get(Timer::Telemetry).is_none() {
                 self.phase = Phase::Imu;
-                let at = self.now + Duration::from_millis(TELEMETRY_PERIOD_MS);
+                let at = self.now + Duration::from_millis(self.timing.telemetry_period_ms);
                 self.timers.arm(Timer::Telemetry, at);
             }
         } else {
@@ -750,6 +762,12 @@ impl<B: Board> Device<B> {
             self.phase = Phase::Imu;
             self.timers.clear(Timer::Telemetry);
         }
+    }
+
+    fn gap_ms(&self) -> u64 {
+        self.timing
+            .telemetry_gap_ms
+            .min(self.timing.telemetry_period_ms)
     }
 
     fn telemetry_tick(&mut self, at: Instant) {
@@ -769,14 +787,14 @@ impl<B: Board> Device<B> {
                     gyro: imu.gyro,
                     tof_mm,
                 };
-                (pkt, self.after(at, TELEMETRY_GAP_MS))
+                (pkt, self.after(at, self.gap_ms()))
             }
             Phase::Currents => {
                 let currents = self.read_currents();
                 self.phase = Phase::Imu;
                 self.telemetry_index = index.wrapping_add(1);
                 let pkt = Telemetry::Currents { index, currents };
-                (pkt, self.after(at, TELEMETRY_PERIOD_MS - TELEMETRY_GAP_MS))
+                (pkt, self.after(at, self.timing.telemetry_period_ms.saturating_sub(self.gap_ms())))
             }
         };
         bump(&mut self.counters.telemetry_packets);

@@ -141,6 +141,7 @@ mod queue;
 pub mod settings;
 pub mod time;
 mod timers;
+pub mod timing;
 
 pub use device::{
     stick_throttle, Counters, Device, Link, Snapshot, OUTPUT_CAPACITY, RADIO_RETRY_MS,
@@ -152,3 +153,4 @@ pub use io::{
 };
 pub use settings::{Bond, Settings};
 pub use time::{Duration, Instant};
+pub use timing::Timing;

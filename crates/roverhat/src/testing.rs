@@ -1,22 +1,38 @@
-//! An in-memory fake RoverHat, for testing programs built on the SDK.
+//! A fake RoverHat in memory, for testing programs built on the SDK.
 //!
-//! [`FakeDevice`] answers like the board as `docs/decisions.md` describes it,
-//! on the real wall clock: it reassembles command frames with the
-//! protocol crate's `CommandAccumulator` (resync D3, inter-byte timeout
-//! D4), decodes them with `Command::decode`, and answers `SUCCESS`,
-//! `INV_PARAM` (D6-D9) or `INV_CMD` (D5). Set Peripheral State and Set
-//! Motor CSA Gains open a 500 ms reset window, System Reset a 1 s one;
-//! inside it Kill All Motors still runs, NOP succeeds, everything else is
-//! `BUSY` (D10), and at its end the device resets (D12). 0x0014 timeouts
-//! run per motor (D8). With telemetry on, UART responses carry a sensor
-//! block (D14) and a connected BLE host gets packet pairs (D15).
+//! [`FakeDevice`] is the real firmware: the digital twin of
+//! [`crate::sim`] ([`SimHandle`], the firmware core from
+//! `roverhat-firmware` on the simulator's board) run in step with the wall
+//! clock, so every answer, reset window (D10), motor timeout (D8) and
+//! telemetry interval (D15) is the firmware's own. Around it sits a thin
+//! wrapper at the level of responses, in the manner of smoltcp's
+//! `phy/fault_injector.rs`: it sees each command go in and each response
+//! come out, and can drop, delay or corrupt a response, put stray bytes
+//! or a stale response before it, or answer a command itself.
 //!
 //! The same device has a UART side ([`FakeDevice::transport`]) and a BLE
-//! side ([`FakeDevice::ble_link`]) acting on one state (D24). Handles are
-//! cheap clones: keep one to look inside and to inject faults (dropped,
-//! delayed or corrupted responses, stray bytes, stale responses, forced
-//! response codes, a lost BLE link) while a [`Rover`](crate::Rover) owns
-//! the transport.
+//! side ([`FakeDevice::ble_link`]) acting on one state (D24); the twin
+//! boots in the Peripheral role so that a BLE host can connect. Handles
+//! are cheap clones: keep one to look inside and to inject faults while a
+//! [`Rover`](crate::Rover) owns the transport.
+//!
+//! What the wrapper adds, because the twin does not offer it:
+//!
+//! - Fixed sensors ([`FakeDevice::set_sensors`], [`FakeDevice::set_tof_mm`]):
+//!   readings in responses and telemetry packets are replaced by a still,
+//!   level world (1 g on Z, or what was set), currents of 0.6 A at full
+//!   throttle from the motors' throttles, clamped by the CSA gain (D16),
+//!   and TOF zero unless MODI is on (D14). Tests can then compare exact
+//!   values; the twin's physics is for [`crate::sim`].
+//! - [`FakeDevice::set_modi`]: MODI taken as on (or off) for the TOF of
+//!   those readings, as if stored before power-on, without a reset.
+//! - [`FakeDevice::force_codes`]: the next commands are answered with
+//!   given codes and never reach the firmware.
+//! - [`FakeDevice::schedule_reset`]: a System Reset injected as another
+//!   host would send it (D24), with a window of the given length.
+//! - Short windows ([`FakeDevice::with_timing`]): the firmware's reset and
+//!   telemetry delays set to other values; the rules stay the firmware's.
+//! - [`FakeDevice::received`]: every command frame the device took.
 //!
 //! ```
 //! use roverhat::{Rover, Error, testing::FakeDevice};
@@ -36,22 +52,22 @@
 
 use std::collections::VecDeque;
 use std::io;
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread;
 use std::time::{Duration, Instant};
 
 use roverhat_protocol::accumulator::{CommandAccumulator, Feed};
 use roverhat_protocol::ble::{self as wire, CommandResponse, Telemetry};
-use roverhat_protocol::command::{
-    Command, CsaGain, DeadZones, Mailbox, Switch, Timeout, MAILBOX_LEN,
-};
-use roverhat_protocol::frame::{CommandFrame, ResponseFrame, SensorBlock};
-use roverhat_protocol::{CommandId, Error as WireError, ResponseCode};
+use roverhat_protocol::command::{CsaGain, DeadZones, Mailbox, Switch, MAILBOX_LEN};
+use roverhat_protocol::frame::{CommandFrame, ResponseFrame, SensorBlock, RESPONSE_FRAME_LEN};
+use roverhat_protocol::{CommandId, ResponseCode};
+use roverhat_sim::firmware::Timing as FirmwareTiming;
 
-use crate::ble::{BleError, BleLink, LinkState, Notification};
+use crate::ble::{BleError, BleLink, Characteristic, LinkState, Notification};
+use crate::sim::{Role, SimBleLink, SimHandle, Twin, TwinConfig};
 use crate::transport::Transport;
 
-/// The fake's clock settings; [`Default`] gives the board's (D10, D15).
+/// The fake's delays; [`Default`] gives the board's (D10, D15).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Timing {
     /// Set Peripheral State / Set Motor CSA Gains to reset (500 ms).
@@ -66,11 +82,27 @@ pub struct Timing {
 
 impl Default for Timing {
     fn default() -> Self {
+        let b = FirmwareTiming::BOARD;
         Timing {
-            settings_reset_delay: Duration::from_millis(500),
-            system_reset_delay: Duration::from_millis(1000),
-            telemetry_period: Duration::from_millis(1000),
-            pair_gap: Duration::from_millis(100),
+            settings_reset_delay: Duration::from_millis(b.settings_reset_ms),
+            system_reset_delay: Duration::from_millis(b.system_reset_ms),
+            telemetry_period: Duration::from_millis(b.telemetry_period_ms),
+            pair_gap: Duration::from_millis(b.telemetry_gap_ms),
+        }
+    }
+}
+
+fn ms(d: Duration) -> u64 {
+    u64::try_from(d.as_millis()).unwrap_or(u64::MAX)
+}
+
+impl Timing {
+    fn firmware(self) -> FirmwareTiming {
+        FirmwareTiming {
+            settings_reset_ms: ms(self.settings_reset_delay),
+            system_reset_ms: ms(self.system_reset_delay),
+            telemetry_period_ms: ms(self.telemetry_period).max(1),
+            telemetry_gap_ms: ms(self.pair_gap),
         }
     }
 }
@@ -82,26 +114,21 @@ enum Extra {
     Stale(CommandId),
 }
 
-#[derive(Debug, Clone, Copy, Default)]
-struct MotorState {
-    throttle: i8,
-    until: Option<Instant>,
+/// What a response meets on its way out.
+enum Fate {
+    Send,
+    Corrupt,
+    Drop,
 }
 
+/// The wrapper: the world the readings come from, the faults, and what
+/// is on its way to the host.
 #[derive(Debug)]
-struct State {
-    epoch: Instant,
-    timing: Timing,
-    motors: [MotorState; 4],
-    telemetry: bool,
-    modi: Switch,
-    dead_zones: DeadZones,
-    gains: [CsaGain; 4],
-    reset_at: Option<Instant>,
-    resets: u32,
+struct Wrap {
     base: SensorBlock,
+    modi: Option<Switch>,
     received: Vec<CommandFrame>,
-    // Faults.
+    tap: CommandAccumulator,
     drop: u32,
     corrupt: u32,
     delay: Duration,
@@ -109,35 +136,21 @@ struct State {
     silent: bool,
     unplugged: bool,
     extras: Vec<Extra>,
-    // UART side.
-    acc: CommandAccumulator,
     uart_out: VecDeque<(Instant, Vec<u8>)>,
-    // BLE side.
-    ble_connected: bool,
-    ble_mailbox: Mailbox,
     ble_out: Vec<(Instant, Notification)>,
-    next_telemetry: Option<Instant>,
-    index: u8,
 }
 
-impl State {
-    fn new(timing: Timing) -> State {
-        State {
-            epoch: Instant::now(),
-            timing,
-            motors: [MotorState::default(); 4],
-            telemetry: false,
-            modi: Switch::Off,
-            dead_zones: DeadZones::DEFAULT,
-            gains: [CsaGain::G2; 4],
-            reset_at: None,
-            resets: 0,
+impl Wrap {
+    fn new() -> Wrap {
+        Wrap {
             // Level and still: 1 g on Z.
             base: SensorBlock {
                 accel: [0, 0, 4098],
                 ..SensorBlock::default()
             },
+            modi: None,
             received: Vec::new(),
+            tap: CommandAccumulator::new(),
             drop: 0,
             corrupt: 0,
             delay: Duration::ZERO,
@@ -145,224 +158,75 @@ impl State {
             silent: false,
             unplugged: false,
             extras: Vec::new(),
-            acc: CommandAccumulator::new(),
             uart_out: VecDeque::new(),
-            ble_connected: false,
-            ble_mailbox: [0; MAILBOX_LEN],
             ble_out: Vec::new(),
-            next_telemetry: None,
-            index: 0,
         }
     }
 
-    fn micros(&self, now: Instant) -> u64 {
-        u64::try_from(now.saturating_duration_since(self.epoch).as_micros()).unwrap_or(u64::MAX)
-    }
-
-    /// Brings the state up to `now`: motor timeouts, the reset, telemetry.
-    fn poll(&mut self, now: Instant) {
-        if let Some(at) = self.reset_at {
-            if at <= now {
-                self.power_on_reset();
-            }
-        }
-        for m in &mut self.motors {
-            if m.until.is_some_and(|t| t <= now) {
-                *m = MotorState::default();
-            }
-        }
-        if self.telemetry && self.ble_connected {
-            let period = self.timing.telemetry_period.max(Duration::from_millis(1));
-            while let Some(at) = self.next_telemetry.filter(|t| *t <= now) {
-                let block = self.sensors();
-                let imu = Telemetry::Imu {
-                    index: self.index,
-                    accel: block.accel,
-                    gyro: block.gyro,
-                    tof_mm: block.tof_mm,
-                };
-                let cur = Telemetry::Currents {
-                    index: self.index,
-                    currents: block.currents,
-                };
-                self.ble_out
-                    .push((at, Notification::unsolicited(&imu.to_bytes())));
-                self.ble_out.push((
-                    at + self.timing.pair_gap,
-                    Notification::unsolicited(&cur.to_bytes()),
-                ));
-                self.index = self.index.wrapping_add(1);
-                self.next_telemetry = Some(at + period);
-            }
-        }
-    }
-
-    /// D12: motors stop, timeouts clear, telemetry off, index 0; a BLE
-    /// host loses its link.
-    fn power_on_reset(&mut self) {
-        self.motors = [MotorState::default(); 4];
-        self.telemetry = false;
-        self.next_telemetry = None;
-        self.index = 0;
-        self.reset_at = None;
-        self.resets += 1;
-        self.acc.clear();
-        self.lose_ble();
-    }
-
-    fn lose_ble(&mut self) {
-        if self.ble_connected {
-            self.ble_connected = false;
-            self.ble_out.clear();
-            // D21: link loss stops the motors; the guide: telemetry off.
-            self.motors = [MotorState::default(); 4];
-            self.telemetry = false;
-            self.next_telemetry = None;
-        }
-    }
-
-    fn sensors(&self) -> SensorBlock {
-        if !self.telemetry {
+    /// The readings of the fixed world, for the twin as it is now: all
+    /// zero while telemetry is off (D14).
+    fn sensors(&self, twin: &Twin) -> SensorBlock {
+        let view = twin.view();
+        if !view.telemetry.is_on() {
             return SensorBlock::default();
         }
         let mut block = self.base;
-        if self.modi == Switch::Off {
+        if !self.modi.unwrap_or(view.settings.modi).is_on() {
             block.tof_mm = 0;
         }
-        for ((c, m), g) in block.currents.iter_mut().zip(&self.motors).zip(&self.gains) {
+        for ((c, t), g) in block
+            .currents
+            .iter_mut()
+            .zip(view.throttles)
+            .zip(view.settings.gains)
+        {
             let full = g.full_scale_amps();
-            *c = (f32::from(m.throttle) / 100.0 * 0.6).clamp(-full, full);
+            *c = (f32::from(t) / 100.0 * 0.6).clamp(-full, full);
         }
         block
     }
 
-    fn set(&mut self, i: usize, throttle: i8, until: Option<Instant>) {
-        if let Some(m) = self.motors.get_mut(i) {
-            *m = MotorState { throttle, until };
-        }
-    }
-
-    fn execute(&mut self, now: Instant, id: CommandId, mailbox: &Mailbox) -> ResponseCode {
-        self.poll(now);
-        self.received.push(CommandFrame::new(id, *mailbox));
-        if let Some(code) = self.forced.pop_front() {
-            return code;
-        }
-        if self.reset_at.is_some() {
-            // D10: inside the reset window only Kill runs and NOP succeeds.
-            return match id {
-                CommandId::KillAll => {
-                    self.motors = [MotorState::default(); 4];
-                    ResponseCode::Success
-                }
-                CommandId::Nop => ResponseCode::Success,
-                _ => ResponseCode::Busy,
-            };
-        }
-        let cmd = match Command::decode(id, mailbox) {
-            Ok(cmd) => cmd,
-            Err(WireError::UnknownCommand(_)) => return ResponseCode::InvCmd,
-            Err(_) => return ResponseCode::InvParam,
-        };
-        match cmd {
-            Command::SetMotor1(t) => self.set(0, t.get(), None),
-            Command::SetMotor2(t) => self.set(1, t.get(), None),
-            Command::SetMotor3(t) => self.set(2, t.get(), None),
-            Command::SetMotor4(t) => self.set(3, t.get(), None),
-            Command::SetMotors12([a, b]) => {
-                self.set(0, a.get(), None);
-                self.set(1, b.get(), None);
-            }
-            Command::SetMotors34([a, b]) => {
-                self.set(2, a.get(), None);
-                self.set(3, b.get(), None);
-            }
-            Command::SetAll(ts) => {
-                for (i, t) in ts.iter().enumerate() {
-                    self.set(i, t.get(), None);
-                }
-            }
-            Command::SetAllFinite(ms) => {
-                for (i, m) in ms.iter().enumerate() {
-                    match m.timeout {
-                        Timeout::Unchanged => {}
-                        Timeout::Forever => self.set(i, m.throttle.get(), None),
-                        Timeout::After(ms) => self.set(
-                            i,
-                            m.throttle.get(),
-                            Some(now + Duration::from_millis(u64::from(ms.get()))),
-                        ),
-                    }
-                }
-            }
-            Command::KillAll => self.motors = [MotorState::default(); 4],
-            Command::SetPeripheralState { state, .. } => {
-                self.modi = state;
-                self.reset_at = Some(now + self.timing.settings_reset_delay);
-            }
-            Command::SetCsaGains(g) => {
-                self.gains = g;
-                self.reset_at = Some(now + self.timing.settings_reset_delay);
-            }
-            Command::SystemReset => self.reset_at = Some(now + self.timing.system_reset_delay),
-            Command::Nop => {}
-            Command::SetDeadZones(dz) => self.dead_zones = dz,
-            Command::ControlTelemetry(s) => {
-                let was = self.telemetry;
-                self.telemetry = s.is_on();
-                if !s.is_on() {
-                    self.next_telemetry = None;
-                } else if !was {
-                    self.next_telemetry = Some(now + self.timing.telemetry_period);
-                }
-            }
-        }
-        ResponseCode::Success
-    }
-
-    /// Applies the response faults; `None` when the response is dropped,
-    /// `Some(true)` when it is to be corrupted.
-    fn fault(&mut self) -> Option<bool> {
+    fn fate(&mut self) -> Fate {
         if self.silent {
-            return None;
+            return Fate::Drop;
         }
         if self.drop > 0 {
             self.drop -= 1;
-            return None;
+            return Fate::Drop;
         }
         if self.corrupt > 0 {
             self.corrupt -= 1;
-            return Some(true);
+            return Fate::Corrupt;
         }
-        Some(false)
+        Fate::Send
     }
 
-    fn respond_uart(&mut self, now: Instant, id: CommandId, code: ResponseCode) {
+    /// Sends a UART response for `id` with `code`, through the faults.
+    fn respond_uart(&mut self, now: Instant, id: CommandId, code: ResponseCode, block: SensorBlock) {
         let at = now + self.delay;
         for extra in std::mem::take(&mut self.extras) {
             let bytes = match extra {
                 Extra::Noise(b) => b,
-                Extra::Stale(other) => {
-                    ResponseFrame::new(other, ResponseCode::Success, self.sensors())
-                        .to_bytes()
-                        .to_vec()
-                }
+                Extra::Stale(other) => ResponseFrame::new(other, ResponseCode::Success, block)
+                    .to_bytes()
+                    .to_vec(),
             };
             self.uart_out.push_back((at, bytes));
         }
-        let mut bytes = ResponseFrame::new(id, code, self.sensors()).to_bytes();
-        match self.fault() {
-            None => return,
-            Some(true) => {
+        let mut bytes = ResponseFrame::new(id, code, block).to_bytes();
+        match self.fate() {
+            Fate::Drop => return,
+            Fate::Corrupt => {
                 if let Some(b) = bytes.get_mut(12) {
                     *b ^= 0x5A;
                 }
             }
-            Some(false) => {}
+            Fate::Send => {}
         }
         self.uart_out.push_back((at, bytes.to_vec()));
     }
 
+    /// Sends a Command Response notification, through the faults.
     fn respond_ble(&mut self, now: Instant, id: CommandId, code: ResponseCode) {
         let at = now + self.delay;
         for extra in std::mem::take(&mut self.extras) {
@@ -383,14 +247,59 @@ impl State {
             code,
         }
         .to_bytes();
-        let value = match self.fault() {
-            None => return,
+        let value = match self.fate() {
+            Fate::Drop => return,
             // A mangled notification: one byte short.
-            Some(true) => bytes.get(..3).unwrap_or(&[]).to_vec(),
-            Some(false) => bytes.to_vec(),
+            Fate::Corrupt => bytes.get(..3).unwrap_or(&[]).to_vec(),
+            Fate::Send => bytes.to_vec(),
         };
         self.ble_out
             .push((at, Notification::command_response(&value)));
+    }
+
+    /// Takes what the twin sent on its UART and passes each response on
+    /// with the world's readings.
+    fn pump_uart(&mut self, now: Instant, twin: &mut Twin) {
+        let out = twin.take_uart_output();
+        let block = self.sensors(twin);
+        for chunk in out.chunks(RESPONSE_FRAME_LEN) {
+            match ResponseFrame::parse(chunk) {
+                Ok(f) => self.respond_uart(now, f.command_id, f.code, block),
+                // Not a response frame: passed on as it is.
+                Err(_) => self.uart_out.push_back((now, chunk.to_vec())),
+            }
+        }
+    }
+
+    /// Takes one notification from the twin's BLE side on its way out.
+    fn pass_ble(&mut self, now: Instant, n: Notification, twin: &Twin) {
+        match n.characteristic {
+            Characteristic::CommandResponse => match CommandResponse::parse(&n.value) {
+                Ok(r) => self.respond_ble(now, r.command_id, r.code),
+                Err(_) => self.ble_out.push((now, n)),
+            },
+            Characteristic::UnsolicitedData => {
+                let block = self.sensors(twin);
+                let value = match Telemetry::parse(&n.value) {
+                    Ok(Telemetry::Imu { index, .. }) => Telemetry::Imu {
+                        index,
+                        accel: block.accel,
+                        gyro: block.gyro,
+                        tof_mm: block.tof_mm,
+                    }
+                    .to_bytes()
+                    .to_vec(),
+                    Ok(Telemetry::Currents { index, .. }) => Telemetry::Currents {
+                        index,
+                        currents: block.currents,
+                    }
+                    .to_bytes()
+                    .to_vec(),
+                    Err(_) => n.value,
+                };
+                self.ble_out.push((now, Notification::unsolicited(&value)));
+            }
+        }
     }
 
     fn next_uart_release(&self) -> Option<Instant> {
@@ -416,19 +325,14 @@ impl State {
 /// A fake RoverHat; clones share one device. See the [module docs](self).
 #[derive(Debug, Clone)]
 pub struct FakeDevice {
-    state: Arc<Mutex<State>>,
+    sim: SimHandle,
+    wrap: Arc<Mutex<Wrap>>,
 }
 
 impl Default for FakeDevice {
     fn default() -> Self {
         FakeDevice::new()
     }
-}
-
-fn lock(state: &Mutex<State>) -> MutexGuard<'_, State> {
-    state
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 impl FakeDevice {
@@ -438,19 +342,32 @@ impl FakeDevice {
         FakeDevice::with_timing(Timing::default())
     }
 
-    /// A device with other reset and telemetry timing (short windows keep
+    /// A device with other reset and telemetry delays (short windows keep
     /// tests fast).
     #[must_use]
     pub fn with_timing(timing: Timing) -> FakeDevice {
+        let config = TwinConfig::default().with_role(Role::Peripheral);
+        let mut twin = Twin::new(config).unwrap_or_default();
+        twin.set_firmware_timing(timing.firmware());
         FakeDevice {
-            state: Arc::new(Mutex::new(State::new(timing))),
+            sim: SimHandle::from_twin(twin, 1.0),
+            wrap: Arc::new(Mutex::new(Wrap::new())),
         }
     }
 
-    fn with<R>(&self, f: impl FnOnce(&mut State) -> R) -> R {
-        let mut s = lock(&self.state);
-        s.poll(Instant::now());
-        f(&mut s)
+    fn lock(&self) -> MutexGuard<'_, Wrap> {
+        self.wrap.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Runs `f` on the wrapper and the twin, both brought up to now (lock
+    /// order: the wrapper, then the twin).
+    fn with<R>(&self, f: impl FnOnce(&mut Wrap, &mut Twin) -> R) -> R {
+        let mut w = self.lock();
+        let now = Instant::now();
+        self.sim.with_twin(|t| {
+            w.pump_uart(now, t);
+            f(&mut w, t)
+        })
     }
 
     /// The UART side, as a [`Transport`].
@@ -462,17 +379,21 @@ impl FakeDevice {
         }
     }
 
-    /// The BLE side, as a connected [`BleLink`] (the device in the
-    /// Peripheral role with a host connected).
+    /// The BLE side, as a connected [`BleLink`] (a host connected to the
+    /// device in the Peripheral role).
     #[must_use]
     pub fn ble_link(&self) -> FakeBleLink {
-        self.with(|s| {
-            s.ble_connected = true;
-            s.ble_mailbox = [0; MAILBOX_LEN];
-        });
         FakeBleLink {
             device: self.clone(),
+            link: self.sim.ble_link(),
+            mailbox: [0; MAILBOX_LEN],
         }
+    }
+
+    /// The twin inside, to look at anything the methods here do not show.
+    #[must_use]
+    pub fn sim(&self) -> &SimHandle {
+        &self.sim
     }
 
     // ---- looking inside --------------------------------------------------
@@ -480,61 +401,62 @@ impl FakeDevice {
     /// The four motor throttles now (a finished 0x0014 timeout reads 0).
     #[must_use]
     pub fn motors(&self) -> [i8; 4] {
-        self.with(|s| s.motors.map(|m| m.throttle))
+        self.with(|_, t| t.view().throttles)
     }
 
     /// Whether telemetry is on.
     #[must_use]
     pub fn telemetry_enabled(&self) -> bool {
-        self.with(|s| s.telemetry)
+        self.with(|_, t| t.view().telemetry.is_on())
     }
 
-    /// The stored MODI state.
+    /// The stored MODI state (what [`FakeDevice::set_modi`] set, else the
+    /// firmware's newest stored settings).
     #[must_use]
     pub fn modi(&self) -> Switch {
-        self.with(|s| s.modi)
+        self.with(|w, t| w.modi.unwrap_or(t.snapshot().stored_settings.modi))
     }
 
     /// The stored dead zones.
     #[must_use]
     pub fn dead_zones(&self) -> DeadZones {
-        self.with(|s| s.dead_zones)
+        self.with(|_, t| t.snapshot().stored_settings.dead_zones)
     }
 
     /// The stored CSA gains.
     #[must_use]
     pub fn csa_gains(&self) -> [CsaGain; 4] {
-        self.with(|s| s.gains)
+        self.with(|_, t| t.snapshot().stored_settings.gains)
     }
 
-    /// Power-on resets so far.
+    /// Power-on resets so far, not counting the first power-on.
     #[must_use]
     pub fn resets(&self) -> u32 {
-        self.with(|s| s.resets)
+        self.with(|_, t| t.snapshot().counters.resets.saturating_sub(1))
     }
 
     /// Whether a reset is pending (the D10 window).
     #[must_use]
     pub fn in_reset_window(&self) -> bool {
-        self.with(|s| s.reset_at.is_some())
+        self.with(|_, t| t.snapshot().reset_pending.is_some())
     }
 
     /// Whether a BLE host is connected.
     #[must_use]
     pub fn ble_connected(&self) -> bool {
-        self.with(|s| s.ble_connected)
+        self.with(|_, t| t.host_connected())
     }
 
     /// Every command the device took, from either side, in order.
     #[must_use]
     pub fn received(&self) -> Vec<CommandFrame> {
-        self.with(|s| s.received.clone())
+        self.lock().received.clone()
     }
 
     /// The ids of [`FakeDevice::received`].
     #[must_use]
     pub fn received_ids(&self) -> Vec<CommandId> {
-        self.with(|s| s.received.iter().map(|f| f.command_id).collect())
+        self.lock().received.iter().map(|f| f.command_id).collect()
     }
 
     // ---- the world -----------------------------------------------------
@@ -542,58 +464,72 @@ impl FakeDevice {
     /// The sensor values reported while telemetry is on (currents are
     /// computed from the throttles; TOF reads zero unless MODI is on).
     pub fn set_sensors(&self, block: SensorBlock) {
-        self.with(|s| s.base = block);
+        self.lock().base = block;
     }
 
     /// The TOF distance reported while MODI and telemetry are on.
     pub fn set_tof_mm(&self, mm: u16) {
-        self.with(|s| s.base.tof_mm = mm);
+        self.lock().base.tof_mm = mm;
     }
 
-    /// Stores a MODI state as if written before power-on.
+    /// Takes MODI as `state` for the readings, as if stored before
+    /// power-on (until a Set Peripheral State command stores another).
     pub fn set_modi(&self, state: Switch) {
-        self.with(|s| s.modi = state);
+        self.lock().modi = Some(state);
     }
 
     /// Opens a reset window as if another host had sent System Reset
-    /// (D24): the reset happens `after` from now.
+    /// (D24): the reset happens `after` from now. Its answer goes to that
+    /// other host, not to this device's links.
     pub fn schedule_reset(&self, after: Duration) {
-        self.with(|s| s.reset_at = Some(Instant::now() + after));
+        self.with(|_, t| {
+            let timing = t.device().timing();
+            t.set_firmware_timing(roverhat_sim::firmware::Timing {
+                system_reset_ms: ms(after),
+                ..timing
+            });
+            let frame = CommandFrame::new(CommandId::SystemReset, [0; MAILBOX_LEN]);
+            t.uart_input(t.now(), &frame.to_bytes());
+            let _ = t.take_uart_output();
+            t.set_firmware_timing(timing);
+        });
     }
 
     // ---- faults ----------------------------------------------------------
 
     /// The next `n` responses are not sent (the commands still run).
     pub fn drop_responses(&self, n: u32) {
-        self.with(|s| s.drop = n);
+        self.lock().drop = n;
     }
 
     /// The next `n` responses are corrupted (UART: a flipped byte, so the
     /// checksum fails; BLE: a short payload).
     pub fn corrupt_responses(&self, n: u32) {
-        self.with(|s| s.corrupt = n);
+        self.lock().corrupt = n;
     }
 
     /// Every later response is held back by `delay`.
     pub fn delay_responses(&self, delay: Duration) {
-        self.with(|s| s.delay = delay);
+        self.lock().delay = delay;
     }
 
-    /// The next commands are answered with these codes, without running.
+    /// The next commands are answered with these codes and never reach
+    /// the firmware.
     pub fn force_codes(&self, codes: impl IntoIterator<Item = ResponseCode>) {
-        let codes: Vec<ResponseCode> = codes.into_iter().collect();
-        self.with(|s| s.forced.extend(codes));
+        self.lock().forced.extend(codes);
     }
 
     /// Stops answering altogether (`true`) or starts again (`false`).
     pub fn set_silent(&self, silent: bool) {
-        self.with(|s| s.silent = silent);
+        self.lock().silent = silent;
     }
 
     /// Puts raw bytes on the UART towards the host now (noise, half
     /// frames).
     pub fn inject_uart(&self, bytes: &[u8]) {
-        self.with(|s| s.uart_out.push_back((Instant::now(), bytes.to_vec())));
+        self.lock()
+            .uart_out
+            .push_back((Instant::now(), bytes.to_vec()));
     }
 
     /// Puts a whole response frame on the UART now, as if it were a late
@@ -606,28 +542,31 @@ impl FakeDevice {
     /// line; BLE: a Command Response notification with this payload), after
     /// the host has sent its command.
     pub fn noise_before_next_response(&self, bytes: &[u8]) {
-        self.with(|s| s.extras.push(Extra::Noise(bytes.to_vec())));
+        self.lock().extras.push(Extra::Noise(bytes.to_vec()));
     }
 
     /// Sends a valid `SUCCESS` response for `other` just before the next
     /// response, as a late answer to an earlier command would arrive.
     pub fn stale_response_before_next(&self, other: CommandId) {
-        self.with(|s| s.extras.push(Extra::Stale(other)));
+        self.lock().extras.push(Extra::Stale(other));
     }
 
     /// Sends a notification to the BLE host now.
     pub fn inject_notification(&self, notification: Notification) {
-        self.with(|s| s.ble_out.push((Instant::now(), notification)));
+        self.lock().ble_out.push((Instant::now(), notification));
     }
 
-    /// Drops the BLE link (the motors stop, D21).
+    /// Drops the BLE link (the firmware stops the motors, D21).
     pub fn lose_ble_link(&self) {
-        self.with(State::lose_ble);
+        self.with(|w, t| {
+            t.host_disconnect();
+            w.ble_out.clear();
+        });
     }
 
     /// Pulls the UART cable: reads and writes of the transport fail.
     pub fn unplug(&self) {
-        self.with(|s| s.unplugged = true);
+        self.lock().unplugged = true;
     }
 }
 
@@ -647,72 +586,85 @@ pub struct FakeTransport {
 
 impl Transport for FakeTransport {
     fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
-        let mut s = lock(&self.device.state);
-        if s.unplugged {
-            return Err(gone());
-        }
         let now = Instant::now();
-        let us = s.micros(now);
-        let mut rest = bytes;
-        let mut first = true;
-        loop {
-            // Time is given once per write; later pieces are the same burst.
-            let event = if first {
-                s.acc.feed_at(us, rest)
-            } else {
-                s.acc.feed(rest)
-            };
-            first = false;
-            match event {
-                Feed::Consumed => return Ok(()),
-                Feed::Dropped { rest: r, .. } => rest = r,
-                Feed::Frame { frame, rest: r } => {
-                    let code = s.execute(now, frame.command_id, &frame.mailbox);
-                    s.respond_uart(now, frame.command_id, code);
-                    rest = r;
+        self.device.with(|w, twin| {
+            if w.unplugged {
+                return Err(gone());
+            }
+            let us = twin.now();
+            let mut rest = bytes;
+            let mut first = true;
+            loop {
+                // Time is given once per write; later pieces are the same
+                // burst.
+                let event = if first {
+                    w.tap.feed_at(us, rest)
+                } else {
+                    w.tap.feed(rest)
+                };
+                first = false;
+                match event {
+                    Feed::Consumed => return Ok(()),
+                    Feed::Dropped { rest: r, .. } => rest = r,
+                    Feed::Frame { frame, rest: r } => {
+                        let frame = CommandFrame::new(frame.command_id, frame.mailbox);
+                        w.received.push(frame);
+                        if let Some(code) = w.forced.pop_front() {
+                            let block = w.sensors(twin);
+                            w.respond_uart(now, frame.command_id, code, block);
+                        } else {
+                            if frame.command_id == CommandId::SetPeripheralState {
+                                w.modi = None;
+                            }
+                            twin.uart_input(us, &frame.to_bytes());
+                            w.pump_uart(now, twin);
+                        }
+                        rest = r;
+                    }
                 }
             }
-        }
+        })
     }
 
     fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
-        let state = &self.device.state;
+        let device = &self.device;
         crate::transport::read_polled(&mut self.pending, buf, deadline, SLICE, |now, pending| {
-            let mut s = lock(state);
-            if s.unplugged {
-                return Err(gone());
-            }
-            s.poll(now);
-            while let Some((t, _)) = s.uart_out.front() {
-                if *t > now {
-                    break;
+            device.with(|w, _| {
+                if w.unplugged {
+                    return Err(gone());
                 }
-                if let Some((_, bytes)) = s.uart_out.pop_front() {
-                    pending.extend(bytes);
+                while let Some((t, _)) = w.uart_out.front() {
+                    if *t > now {
+                        break;
+                    }
+                    if let Some((_, bytes)) = w.uart_out.pop_front() {
+                        pending.extend(bytes);
+                    }
                 }
-            }
-            Ok(s.next_uart_release())
+                Ok(w.next_uart_release())
+            })
         })
     }
 
     fn discard_input(&mut self) -> io::Result<usize> {
-        let mut s = lock(&self.device.state);
-        if s.unplugged {
-            return Err(gone());
-        }
         let now = Instant::now();
-        s.poll(now);
-        let mut n = self.pending.len();
-        self.pending.clear();
-        while let Some((t, _)) = s.uart_out.front() {
-            if *t > now {
-                break;
+        let pending = &mut self.pending;
+        self.device.with(|w, _| {
+            if w.unplugged {
+                return Err(gone());
             }
-            if let Some((_, bytes)) = s.uart_out.pop_front() {
-                n += bytes.len();
+            let mut n = pending.len();
+            pending.clear();
+            while let Some((t, _)) = w.uart_out.front() {
+                if *t > now {
+                    break;
+                }
+                if let Some((_, bytes)) = w.uart_out.pop_front() {
+                    n += bytes.len();
+                }
             }
-        }
-        Ok(n)
+            Ok(n)
+        })
     }
 
     fn describe(&self) -> String {
@@ -720,54 +672,75 @@ impl Transport for FakeTransport {
     }
 }
 
-/// The BLE side of a [`FakeDevice`].
+/// The BLE side of a [`FakeDevice`]: the twin's host link behind the
+/// response wrapper.
 #[derive(Debug)]
 pub struct FakeBleLink {
     device: FakeDevice,
+    link: SimBleLink,
+    mailbox: Mailbox,
+}
+
+impl FakeBleLink {
+    /// Moves what the twin notified into the wrapper's queue; `Err` once
+    /// the link is down and nothing is left.
+    fn pump(&mut self, w: &mut Wrap) -> Result<(), BleError> {
+        loop {
+            let now = Instant::now();
+            match self.link.recv(now)? {
+                Some(n) => {
+                    let device = &self.device;
+                    device.sim.with_twin(|t| w.pass_ble(now, n, t));
+                }
+                None => return Ok(()),
+            }
+        }
+    }
 }
 
 impl BleLink for FakeBleLink {
     fn write_mailbox(&mut self, mailbox: &Mailbox) -> Result<(), BleError> {
-        let mut s = lock(&self.device.state);
-        s.poll(Instant::now());
-        if !s.ble_connected {
-            return Err(BleError::LinkLost);
-        }
-        s.ble_mailbox = *mailbox;
+        let device = self.device.clone();
+        let _w = device.lock();
+        self.link.write_mailbox(mailbox)?;
+        self.mailbox = *mailbox;
         Ok(())
     }
 
     fn write_command(&mut self, command: [u8; 2]) -> Result<(), BleError> {
-        let mut s = lock(&self.device.state);
-        let now = Instant::now();
-        s.poll(now);
-        if !s.ble_connected {
+        let device = self.device.clone();
+        let mut w = device.lock();
+        if self.link.state() != LinkState::Connected {
             return Err(BleError::LinkLost);
         }
         let id =
             wire::parse_command_write(&command).map_err(|e| BleError::Backend(e.to_string()))?;
-        let mailbox = s.ble_mailbox;
-        let code = s.execute(now, id, &mailbox);
-        s.respond_ble(now, id, code);
+        w.received.push(CommandFrame::new(id, self.mailbox));
+        if let Some(code) = w.forced.pop_front() {
+            w.respond_ble(Instant::now(), id, code);
+            return Ok(());
+        }
+        if id == CommandId::SetPeripheralState {
+            w.modi = None;
+        }
+        self.link.write_command(command)?;
+        // The answer is queued at once (D23): pass it on now.
+        let _ = self.pump(&mut w);
         Ok(())
     }
 
     fn recv(&mut self, deadline: Instant) -> Result<Option<Notification>, BleError> {
+        let device = self.device.clone();
         loop {
             let now = Instant::now();
             let next = {
-                let mut s = lock(&self.device.state);
-                s.poll(now);
-                if !s.ble_connected {
-                    return Err(BleError::LinkLost);
-                }
-                if let Some(n) = s.pop_ble(now) {
+                let mut w = device.lock();
+                let up = self.pump(&mut w);
+                if let Some(n) = w.pop_ble(now) {
                     return Ok(Some(n));
                 }
-                s.next_ble_release()
-                    .into_iter()
-                    .chain(s.next_telemetry)
-                    .min()
+                up?;
+                w.next_ble_release()
             };
             if now >= deadline {
                 return Ok(None);
@@ -778,11 +751,7 @@ impl BleLink for FakeBleLink {
     }
 
     fn state(&self) -> LinkState {
-        if lock(&self.device.state).ble_connected {
-            LinkState::Connected
-        } else {
-            LinkState::Disconnected
-        }
+        self.link.state()
     }
 
     fn describe(&self) -> String {

@@ -875,6 +875,13 @@ impl Twin {
         self.drain();
     }
 
+    /// Gives the firmware other reset and telemetry delays from now on
+    /// (tests that cannot wait out the board's; see
+    /// [`Device::set_timing`]).
+    pub fn set_firmware_timing(&mut self, timing: roverhat_firmware::Timing) {
+        self.dev.set_timing(timing);
+    }
+
     // ---- looking inside ----------------------------------------------------
 
     /// A read-only picture of the twin now.
