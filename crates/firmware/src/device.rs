@@ -794,7 +794,15 @@ impl<B: Board> Device<B> {
                 self.phase = Phase::Imu;
                 self.telemetry_index = index.wrapping_add(1);
                 let pkt = Telemetry::Currents { index, currents };
-                (pkt, self.after(at, self.timing.telemetry_period_ms.saturating_sub(self.gap_ms())))
+                (
+                    pkt,
+                    self.after(
+                        at,
+                        self.timing
+                            .telemetry_period_ms
+                            .saturating_sub(self.gap_ms()),
+                    ),
+                )
             }
         };
         bump(&mut self.counters.telemetry_packets);

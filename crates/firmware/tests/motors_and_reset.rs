@@ -308,3 +308,41 @@ fn time_never_goes_backwards() {
     assert_eq!(b.snap().now, Instant::from_millis(100));
     assert_eq!(b.dev.poll_timeout(), Some(Instant::from_millis(110)));
 }
+
+#[test]
+fn other_timing_changes_the_window_lengths_not_the_rules() {
+    use roverhat_firmware::Timing;
+    assert_eq!(Timing::default(), Timing::BOARD);
+    assert_eq!(
+        (
+            Timing::BOARD.settings_reset_ms,
+            Timing::BOARD.system_reset_ms
+        ),
+        (500, 1000),
+        "D10"
+    );
+    let mut b = Bench::new();
+    b.dev.set_timing(Timing {
+        settings_reset_ms: 120,
+        system_reset_ms: 200,
+        ..Timing::BOARD
+    });
+    b.cmd(Command::SetAll([t(30); 4]));
+    let on = Command::SetPeripheralState {
+        peripheral: Peripheral::Modi,
+        state: Switch::On,
+    };
+    assert_eq!(b.cmd(on), ResponseCode::Success);
+    assert_eq!(b.dev.reset_pending(), Some(Instant::from_millis(120)));
+    // D10 as ever: BUSY, unknown ids INV_CMD, motors kept until the reset.
+    assert_eq!(b.cmd(Command::SetMotor1(t(5))), ResponseCode::Busy);
+    assert_eq!(b.uart_raw(0x0042, [0; 20]), ResponseCode::InvCmd);
+    b.run_to_ms(119);
+    assert_eq!(b.motors(), [30; 4]);
+    b.run_to_ms(120);
+    assert_eq!(b.motors(), [0; 4]);
+    assert_eq!(b.snap().settings.modi, Switch::On);
+    b.run_to_ms(200);
+    assert_eq!(b.cmd(Command::SystemReset), ResponseCode::Success);
+    assert_eq!(b.dev.reset_pending(), Some(Instant::from_millis(400)));
+}

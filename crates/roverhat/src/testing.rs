@@ -202,7 +202,13 @@ impl Wrap {
     }
 
     /// Sends a UART response for `id` with `code`, through the faults.
-    fn respond_uart(&mut self, now: Instant, id: CommandId, code: ResponseCode, block: SensorBlock) {
+    fn respond_uart(
+        &mut self,
+        now: Instant,
+        id: CommandId,
+        code: ResponseCode,
+        block: SensorBlock,
+    ) {
         let at = now + self.delay;
         for extra in std::mem::take(&mut self.extras) {
             let bytes = match extra {

@@ -309,6 +309,19 @@ fn busy_during_a_reset_window_then_success_after_it() {
 }
 
 #[test]
+fn an_unknown_id_in_the_reset_window_is_inv_cmd() {
+    // The firmware checks the id first (D5): an unknown one is no
+    // command, reset window (D10) or not.
+    let (device, mut rover) = uart();
+    rover.system_reset().unwrap();
+    assert!(device.in_reset_window());
+    let err = rover.send_raw(0x0099u16, [0; 20]).unwrap_err();
+    assert!(matches!(err, Error::InvalidCommand { .. }), "{err:?}");
+    assert!(device.in_reset_window(), "answered at once, not waited out");
+    assert_eq!(rover.stats().busy, 0);
+}
+
+#[test]
 fn a_reset_announced_only_by_busy_is_waited_out() {
     let (device, mut rover) = uart();
     // Another host's reset (D24): the client did not see it coming.
