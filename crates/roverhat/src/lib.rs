@@ -23,7 +23,7 @@
 //! the host keeps refreshing them.
 //!
 //! The `testing` module (in tests, or with the cargo feature `testing`) has a fake
-//! board that answers like the real one, so the examples here run:
+//! board that runs the real firmware on the twin, so the examples here run:
 //!
 //! ```
 //! use roverhat::{Rover, Motor, Throttle, Switch, Error};

@@ -353,6 +353,7 @@ impl FakeDevice {
     #[must_use]
     pub fn with_timing(timing: Timing) -> FakeDevice {
         let config = TwinConfig::default().with_role(Role::Peripheral);
+        // The default plant and a fresh in-memory NVM always build.
         let mut twin = Twin::new(config).unwrap_or_default();
         twin.set_firmware_timing(timing.firmware());
         FakeDevice {
@@ -396,7 +397,9 @@ impl FakeDevice {
         }
     }
 
-    /// The twin inside, to look at anything the methods here do not show.
+    /// The twin inside, to look at anything the methods here do not show
+    /// (its view, snapshot, counters). Its own links bypass the wrapper:
+    /// use this device's.
     #[must_use]
     pub fn sim(&self) -> &SimHandle {
         &self.sim
