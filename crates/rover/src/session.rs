@@ -700,7 +700,8 @@ impl Drop for Session {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use roverhat::{Millis, TimedThrottle, Timeout};
+    use roverhat::protocol::frame::{CommandFrame, ResponseFrame};
+    use roverhat::{Millis, ResponseCode, TimedThrottle, Timeout};
 
     fn ms(v: u64) -> Duration {
         Duration::from_millis(v)
@@ -767,6 +768,66 @@ mod tests {
         c.apply(ms(10), &Command::KillAll);
         assert_eq!(c.at(ms(10)), [Throttle::ZERO; 4]);
         assert_eq!(c.at(ms(500)), [Throttle::ZERO; 4]);
+    }
+
+    /// Runs `cmd` on the twin's firmware at `at_ms` of virtual time over
+    /// its UART and returns the answer's code.
+    fn run_on_twin(twin: &mut roverhat::sim::Twin, at_ms: u64, cmd: &Command) -> ResponseCode {
+        let t = at_ms * 1000;
+        twin.advance_to(t);
+        twin.uart_input(t, &CommandFrame::from(cmd).to_bytes());
+        let out = twin.take_uart_output();
+        ResponseFrame::parse(&out).unwrap().code
+    }
+
+    #[test]
+    fn commanded_predicts_what_the_firmware_does() {
+        // The same script through the real firmware (on the twin, in
+        // virtual time) and through `Commanded`: at every check both say
+        // the same throttles (D8, D10, D12).
+        let t = |p| Throttle::new(p).unwrap();
+        let after = |v| Timeout::After(Millis::new(v).unwrap());
+        let script: [(u64, Option<Command>); 16] = [
+            (0, Some(Command::SetAll([t(30); 4]))),
+            (
+                100,
+                Some(Command::SetAllFinite([
+                    TimedThrottle::UNCHANGED,
+                    TimedThrottle::new(t(60), after(200)),
+                    TimedThrottle::new(t(70), Timeout::Forever),
+                    TimedThrottle::new(t(-40), after(50)),
+                ])),
+            ),
+            (149, None),
+            (150, None),
+            (200, Some(Command::SetCsaGains([CsaGain::G1; 4]))),
+            // BUSY inside the window: not applied by either.
+            (300, Some(Command::SetMotor1(t(5)))),
+            (699, None),
+            (700, None),
+            (750, Some(Command::SetMotors34([t(-3), t(4)]))),
+            (800, Some(Command::SystemReset)),
+            (900, Some(Command::SetMotor4(t(9)))),
+            (1000, Some(Command::KillAll)),
+            (1100, Some(Command::Nop)),
+            (1799, None),
+            (1800, None),
+            (1850, Some(Command::SetAll([t(5), t(6), t(7), t(8)]))),
+        ];
+        let mut twin = roverhat::sim::Twin::default();
+        let mut c = Commanded::default();
+        for (at, cmd) in script {
+            if let Some(cmd) = cmd {
+                if run_on_twin(&mut twin, at, &cmd) == ResponseCode::Success {
+                    c.apply(ms(at), &cmd);
+                }
+            } else {
+                twin.advance_to(at * 1000);
+            }
+            let firmware = twin.view().throttles;
+            assert_eq!(c.at(ms(at)).map(Throttle::get), firmware, "at {at} ms");
+        }
+        assert_eq!(twin.view().throttles, [5, 6, 7, 8]);
     }
 
     #[test]
