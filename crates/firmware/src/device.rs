@@ -9,11 +9,13 @@ use crate::queue::Ring;
 use crate::settings::{self, Settings, SlotInfo};
 use crate::time::{Duration, Instant};
 use crate::timers::{Timer, Timers};
+use crate::timing::Timing;
 use roverhat_protocol::accumulator::{CommandAccumulator, Feed};
 use roverhat_protocol::ble::{
     parse_command_write, parse_mailbox_write, CommandResponse, Telemetry,
 };
-use roverhat_protocol::command::{Command, Mailbox, Motor, Switch, Throttle, Timeout, MAILBOX_LEN};
+use roverhat_protocol::command::{Command, Mailbox, Motor, Switch, Throttle, MAILBOX_LEN};
+use roverhat_protocol::effect::motor_effect;
 use roverhat_protocol::frame::{ResponseFrame, SensorBlock};
 use roverhat_protocol::{CommandId, Error as WireError, ResponseCode};
 
@@ -21,14 +23,8 @@ use roverhat_protocol::{CommandId, Error as WireError, ResponseCode};
 pub const OUTPUT_CAPACITY: usize = 32;
 /// Free queue slots a command needs to be accepted (response, motors, NVM).
 const COMMAND_HEADROOM: usize = 3;
-/// Delay from a successful Set Peripheral State / Set CSA Gains to the reset (D10).
-pub const SETTINGS_RESET_MS: u64 = 500;
-/// Delay from System Reset to the reset (D10).
-pub const SYSTEM_RESET_MS: u64 = 1000;
-/// Telemetry interval (D15).
-pub const TELEMETRY_PERIOD_MS: u64 = 1000;
-/// Delay from packet id 1 to packet id 2 of one interval (D15).
-pub const TELEMETRY_GAP_MS: u64 = 100;
+pub use crate::timing::{TELEMETRY_GAP_MS, TELEMETRY_PERIOD_MS};
+pub use roverhat_protocol::effect::{SETTINGS_RESET_MS, SYSTEM_RESET_MS};
 /// Delay before the radio is started again after it stopped without a link.
 pub const RADIO_RETRY_MS: u64 = 1000;
 
@@ -138,15 +134,6 @@ fn bump(c: &mut u32) {
 
 pub use roverhat_protocol::command::stick_throttle;
 
-/// Sets motor `i` in `m` and disarms its timeout (D8: a new throttle
-/// replaces a pending timeout).
-fn set_motor(m: &mut [Throttle; 4], timers: &mut Timers, i: u8, t: Throttle) {
-    if let Some(slot) = m.get_mut(usize::from(i)) {
-        *slot = t;
-    }
-    timers.clear(Timer::Motor(i));
-}
-
 fn dead_zone(v: i16, dz: u16) -> i16 {
     if i32::from(v).unsigned_abs() <= u32::from(dz) {
         0
@@ -182,6 +169,7 @@ pub struct Device<B: Board> {
     motors_dirty: bool,
     leds_dirty: bool,
     counters: Counters,
+    timing: Timing,
 }
 
 impl<B: Board> Device<B> {
@@ -213,6 +201,7 @@ impl<B: Board> Device<B> {
             motors_dirty: false,
             leds_dirty: false,
             counters: Counters::default(),
+            timing: Timing::BOARD,
         };
         dev.power_on_reset(ResetCause::PowerOn);
         dev
@@ -278,6 +267,18 @@ impl<B: Board> Device<B> {
     pub fn reset(&mut self, now: Instant) {
         self.now = self.now.max(now);
         self.power_on_reset(ResetCause::External);
+    }
+
+    /// Changes the reset and telemetry delays from now on (the board's are
+    /// [`Timing::BOARD`]); windows already open keep their end.
+    pub fn set_timing(&mut self, timing: Timing) {
+        self.timing = timing;
+    }
+
+    /// The reset and telemetry delays.
+    #[must_use]
+    pub fn timing(&self) -> Timing {
+        self.timing
     }
 
     /// The board.
@@ -590,78 +591,62 @@ impl<B: Board> Device<B> {
             // D6: nothing has changed yet.
             Err(_) => return ResponseCode::InvParam,
         };
+        // The motors first (D8); `set_motors` reports only a change.
         let mut m = self.motors;
-        let timers = &mut self.timers;
+        for ((i, slot), effect) in (0u8..).zip(&mut m).zip(motor_effect(&cmd)) {
+            let Some(t) = effect.throttle() else { continue };
+            // D8: a new throttle replaces a pending timeout.
+            *slot = t;
+            self.timers.clear(Timer::Motor(i));
+            if let Some(ms) = effect.timeout() {
+                let at = self.now + Duration::from_millis(u64::from(ms.get()));
+                self.timers.arm(Timer::Motor(i), at);
+            }
+        }
+        self.set_motors(m);
         match cmd {
-            Command::SetMotor1(t) => set_motor(&mut m, timers, 0, t),
-            Command::SetMotor2(t) => set_motor(&mut m, timers, 1, t),
-            Command::SetMotor3(t) => set_motor(&mut m, timers, 2, t),
-            Command::SetMotor4(t) => set_motor(&mut m, timers, 3, t),
-            Command::SetMotors12([a, b]) => {
-                set_motor(&mut m, timers, 0, a);
-                set_motor(&mut m, timers, 1, b);
-            }
-            Command::SetMotors34([a, b]) => {
-                set_motor(&mut m, timers, 2, a);
-                set_motor(&mut m, timers, 3, b);
-            }
-            Command::SetAll(ts) => {
-                for (i, t) in (0u8..).zip(ts) {
-                    set_motor(&mut m, timers, i, t);
-                }
-            }
-            Command::KillAll => {
-                for i in 0..4 {
-                    set_motor(&mut m, timers, i, Throttle::ZERO);
-                }
-            }
-            Command::SetAllFinite(entries) => {
-                for (i, e) in (0u8..).zip(entries) {
-                    match e.timeout {
-                        Timeout::Unchanged => {}
-                        Timeout::Forever => set_motor(&mut m, timers, i, e.throttle),
-                        Timeout::After(ms) => {
-                            set_motor(&mut m, timers, i, e.throttle);
-                            let at = self.now + Duration::from_millis(u64::from(ms.get()));
-                            timers.arm(Timer::Motor(i), at);
-                        }
-                    }
-                }
-            }
             Command::SystemReset => {
-                self.schedule_reset(ResetCause::SystemReset, SYSTEM_RESET_MS);
-                return ResponseCode::Success;
+                self.schedule_reset(ResetCause::SystemReset, self.timing.system_reset_ms);
+                ResponseCode::Success
             }
-            Command::Nop => return ResponseCode::Success,
+            // Carried out above.
+            Command::SetMotor1(_)
+            | Command::SetMotor2(_)
+            | Command::SetMotor3(_)
+            | Command::SetMotor4(_)
+            | Command::SetMotors12(_)
+            | Command::SetMotors34(_)
+            | Command::SetAll(_)
+            | Command::SetAllFinite(_)
+            | Command::KillAll
+            | Command::Nop => ResponseCode::Success,
             Command::ControlTelemetry(s) => {
                 self.telemetry = s;
                 self.update_telemetry_schedule();
-                return ResponseCode::Success;
+                ResponseCode::Success
             }
             Command::SetDeadZones(dz) => {
                 let mut new = self.stored;
                 new.dead_zones = dz;
-                return match self.store(new) {
+                match self.store(new) {
                     Ok(()) => {
                         self.active.dead_zones = dz;
                         ResponseCode::Success
                     }
                     Err(()) => ResponseCode::Failure,
-                };
+                }
             }
             Command::SetPeripheralState { state, .. } => {
                 let mut new = self.stored;
                 new.modi = state;
-                return self.store_and_reset(new);
+                self.store_and_reset(new)
             }
             Command::SetCsaGains(gains) => {
                 let mut new = self.stored;
                 new.gains = gains;
-                return self.store_and_reset(new);
+                self.store_and_reset(new)
             }
         }
-        self.set_motors(m);
-        ResponseCode::Success
     }
 
     fn schedule_reset(&mut self, cause: ResetCause, ms: u64) {
@@ -673,7 +658,7 @@ impl<B: Board> Device<B> {
     fn store_and_reset(&mut self, new: Settings) -> ResponseCode {
         match self.store(new) {
             Ok(()) => {
-                self.schedule_reset(ResetCause::SettingsChanged, SETTINGS_RESET_MS);
+                self.schedule_reset(ResetCause::SettingsChanged, self.timing.settings_reset_ms);
                 ResponseCode::Success
             }
             Err(()) => ResponseCode::Failure,
@@ -766,7 +751,7 @@ impl<B: Board> Device<B> {
         if self.telemetry_active() {
             if self.timers.get(Timer::Telemetry).is_none() {
                 self.phase = Phase::Imu;
-                let at = self.now + Duration::from_millis(TELEMETRY_PERIOD_MS);
+                let at = self.now + Duration::from_millis(self.timing.telemetry_period_ms);
                 self.timers.arm(Timer::Telemetry, at);
             }
         } else {
@@ -777,6 +762,12 @@ impl<B: Board> Device<B> {
             self.phase = Phase::Imu;
             self.timers.clear(Timer::Telemetry);
         }
+    }
+
+    fn gap_ms(&self) -> u64 {
+        self.timing
+            .telemetry_gap_ms
+            .min(self.timing.telemetry_period_ms)
     }
 
     fn telemetry_tick(&mut self, at: Instant) {
@@ -796,14 +787,22 @@ impl<B: Board> Device<B> {
                     gyro: imu.gyro,
                     tof_mm,
                 };
-                (pkt, self.after(at, TELEMETRY_GAP_MS))
+                (pkt, self.after(at, self.gap_ms()))
             }
             Phase::Currents => {
                 let currents = self.read_currents();
                 self.phase = Phase::Imu;
                 self.telemetry_index = index.wrapping_add(1);
                 let pkt = Telemetry::Currents { index, currents };
-                (pkt, self.after(at, TELEMETRY_PERIOD_MS - TELEMETRY_GAP_MS))
+                (
+                    pkt,
+                    self.after(
+                        at,
+                        self.timing
+                            .telemetry_period_ms
+                            .saturating_sub(self.gap_ms()),
+                    ),
+                )
             }
         };
         bump(&mut self.counters.telemetry_packets);

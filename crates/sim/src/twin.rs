@@ -600,6 +600,13 @@ impl Twin {
         self.dev.reset(Instant::from_micros(self.now));
         self.drain();
     }
+
+    /// Gives the firmware other reset and telemetry delays from now on
+    /// (tests that cannot wait out the board's; see
+    /// [`Device::set_timing`]).
+    pub fn set_firmware_timing(&mut self, timing: roverhat_firmware::Timing) {
+        self.dev.set_timing(timing);
+    }
 }
 
 #[cfg(test)]
