@@ -58,25 +58,19 @@ use std::io::Write;
 
 use clap::{Parser, Subcommand};
 
-#[cfg(feature = "ble")]
-pub mod ble;
-pub mod dashboard;
-pub mod demo;
-pub mod device;
+pub mod cmd;
 pub mod drive;
-pub mod frame;
 pub mod hex;
 pub mod interrupt;
 pub mod keys;
 pub mod link;
 pub mod output;
-pub mod ping;
-pub mod ports;
 pub mod session;
-pub mod sim;
-pub mod teleop;
 pub mod vocab;
-pub mod watch;
+
+#[cfg(feature = "ble")]
+pub use cmd::ble;
+pub use cmd::{dashboard, demo, device, frame, ping, ports, sim, teleop, watch};
 
 /// The exit status of a `rover` invocation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
