@@ -9,15 +9,18 @@
 
 use crate::util;
 use anyhow::{bail, Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::process::Command;
 
 /// The Cortex-M target of every firmware image.
 pub const TARGET: &str = "thumbv7em-none-eabihf";
-const PROFILE: &str = "embedded";
-const FLASH_BUDGET: u64 = 24 * 1024;
-const RAM_BUDGET: u64 = 4 * 1024;
+/// The cargo profile of the image.
+pub const PROFILE: &str = "embedded";
+/// Flash budget, bytes.
+pub const FLASH_BUDGET: u64 = 24 * 1024;
+/// RAM budget, bytes (stack not included).
+pub const RAM_BUDGET: u64 = 4 * 1024;
 
 /// Options of `cargo xtask footprint`.
 #[derive(clap::Args, Debug)]
@@ -35,7 +38,7 @@ pub struct Args {
 }
 
 /// Sizes of one image, in bytes.
-#[derive(Serialize, Debug, Clone)]
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
 pub struct Figures {
     /// What was measured.
     pub image: String,
@@ -220,37 +223,48 @@ fn origin(name: &str) -> &'static str {
 
 /// Prints the figures as the report's plain text.
 pub fn print(f: &Figures) {
+    print!("{}", text(f));
+}
+
+/// The figures as the report's plain text.
+pub fn text(f: &Figures) -> String {
+    use std::fmt::Write;
     let kib = |b: u64| b as f64 / 1024.0;
-    println!("target: {TARGET}, image: {}", f.image);
-    println!(
+    let mut s = String::new();
+    let _ = writeln!(s, "target: {TARGET}, image: {}", f.image);
+    let _ = writeln!(
+        s,
         "text: {} bytes, data: {} bytes, bss: {} bytes",
         f.text, f.data, f.bss
     );
-    println!(
+    let _ = writeln!(
+        s,
         "flash: {} bytes ({:.1} KiB, budget {} KiB)",
         f.flash,
         kib(f.flash),
         f.flash_budget / 1024
     );
-    println!(
+    let _ = writeln!(
+        s,
         "ram: {} bytes ({:.1} KiB, budget {} KiB, stack not included)",
         f.ram,
         kib(f.ram),
         f.ram_budget / 1024
     );
     if !f.flash_by_origin.is_empty() {
-        println!("\nby origin (bytes):");
+        let _ = writeln!(s, "\nby origin (bytes):");
         for (w, b) in &f.flash_by_origin {
-            println!("  flash {b:6}  {w}");
+            let _ = writeln!(s, "  flash {b:6}  {w}");
         }
         for (w, b) in &f.ram_by_origin {
-            println!("  ram   {b:6}  {w}");
+            let _ = writeln!(s, "  ram   {b:6}  {w}");
         }
-        println!("\nlargest symbols (bytes, type, name):");
+        let _ = writeln!(s, "\nlargest symbols (bytes, type, name):");
         for (b, t, n) in &f.largest {
-            println!("{b:7} {t} {n}");
+            let _ = writeln!(s, "{b:7} {t} {n}");
         }
     }
+    s
 }
 
 /// Fails when the figures exceed their budgets.

@@ -7,6 +7,7 @@
 //! printed notice for the one run where a missing tool is expected.
 #![forbid(unsafe_code)]
 
+mod bench;
 mod campaigns;
 mod ci;
 mod footprint;
@@ -26,6 +27,9 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Task {
+    /// Measures the performance figures and writes BENCHMARKS.md (and
+    /// target/bench/figures.json).
+    Bench(bench::Args),
     /// Everything CI checks: fmt, clippy, tests (also with features), the
     /// Cortex-M build and footprint, tidy, the fuzz seeds and short fuzz runs.
     Ci(ci::Args),
@@ -43,6 +47,7 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     util::cd_root()?;
     match cli.task {
+        Task::Bench(args) => bench::run(&args),
         Task::Ci(args) => ci::run(&args),
         Task::Footprint(args) => footprint::run(&args).map(|_| ()),
         Task::Fuzz(args) => fuzz::run(&args),
