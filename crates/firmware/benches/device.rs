@@ -4,7 +4,7 @@
 //! through [`Device::handle`] and every output drained with
 //! [`Device::poll_output`], the 39-byte response among them. The figure is
 //! the core's own cost, to set against the wire's limit of about 174.5
-//! commands per second at 115200 baud (D23). `scripts/bench` runs this and
+//! commands per second at 115200 baud (D23). `cargo xtask bench` runs this and
 //! writes the figures to `BENCHMARKS.md`; on its own:
 //!
 //! ```text

@@ -3,7 +3,7 @@
 //! `Device::handle(now, Input::Uart(..))`, then every output drained with
 //! `poll_output`, the 39-byte response among them.
 //!
-//! `scripts/bench` runs it under `valgrind --tool=callgrind` with N = 0 and
+//! `cargo xtask bench` runs it under `valgrind --tool=callgrind` with N = 0 and
 //! N = 1000 and divides the difference of the totals by 1000, so boot and
 //! start-up cost cancel out:
 //!

@@ -1,5 +1,5 @@
 //! The whole firmware core on stub hardware, as a Cortex-M image: what
-//! `scripts/footprint` measures.
+//! `cargo xtask footprint` measures.
 //!
 //! The loop feeds UART frames, BLE events and stick reports, drives the
 //! timers and drains every output into `black_box`, so no part of the core

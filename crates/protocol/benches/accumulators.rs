@@ -10,7 +10,7 @@
 //!   every real frame is found only by the rescan.
 //!
 //! Each kind runs at 64 KiB and 1 MiB: equal MB/s at both sizes means the
-//! time per byte is constant. `scripts/bench` runs this and writes the
+//! time per byte is constant. `cargo xtask bench` runs this and writes the
 //! figures to `BENCHMARKS.md`; on its own:
 //!
 //! ```text

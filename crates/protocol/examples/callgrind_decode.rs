@@ -1,7 +1,7 @@
 //! Decodes one command frame N times (`CommandFrame::parse` then
 //! `Command::decode`), for counting instructions under callgrind.
 //!
-//! `scripts/bench` runs it under `valgrind --tool=callgrind` with N = 0 and
+//! `cargo xtask bench` runs it under `valgrind --tool=callgrind` with N = 0 and
 //! N = 1000 and divides the difference of the totals by 1000, so start-up
 //! cost cancels out:
 //!

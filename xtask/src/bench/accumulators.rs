@@ -1,7 +1,7 @@
 //! Frame accumulator throughput (divan, `crates/protocol/benches/accumulators.rs`).
 
 use super::divan::{self, Row};
-use super::md::{self, code, f, Table};
+use super::md::{self, code, f, Align, Table};
 use super::{proc, Ctx, Measured};
 use crate::util;
 use anyhow::Result;
@@ -159,7 +159,10 @@ pub fn render(fig: &Figures) -> String {
         }
         s.push_str(&t.render());
     }
-    let mut t = Table::new(&["figure", "input", "value", "goal"]);
+    let mut t = Table::aligned(
+        &["figure", "input", "value", "goal"],
+        vec![Align::Left, Align::Left, Align::Right, Align::Left],
+    );
     if let Some((r, kind, acc)) = fig.slowest() {
         t.row([
             "slowest input against `noise_input` (1 MiB): throughput, time per byte".to_string(),

@@ -109,7 +109,7 @@ pub fn total_ir(out_file: &str) -> Option<u64> {
     out_file
         .lines()
         .find_map(|l| field(l, "summary:"))
-        .or_else(|| out_file.lines().filter_map(|l| field(l, "totals:")).last())
+        .or_else(|| out_file.lines().rev().find_map(|l| field(l, "totals:")))
 }
 
 /// valgrind, installed with apt when missing and root.

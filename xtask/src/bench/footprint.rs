@@ -1,7 +1,7 @@
 //! Firmware flash and RAM on a Cortex-M4F, measured as `cargo xtask
 //! footprint` does ([`crate::footprint`]), reported beside the budgets.
 
-use super::md::{self, f, Table};
+use super::md::{self, f, Align, Table};
 use super::{proc, Ctx, Measured};
 use crate::footprint::{self as fp, Figures};
 use crate::util;
@@ -59,7 +59,17 @@ pub fn render(fig: &Figures) -> String {
     ));
     s.push_str(&md::commands(&["cargo xtask footprint"]));
     let kib = |b: u64| f(b as f64 / 1024.0, 1);
-    let mut t = Table::new(&["", "bytes", "KiB", "budget, KiB", "used of budget", "goal"]);
+    let mut t = Table::aligned(
+        &["", "bytes", "KiB", "budget, KiB", "used of budget", "goal"],
+        vec![
+            Align::Left,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+            Align::Left,
+        ],
+    );
     for (name, bytes, budget) in [
         ("flash", fig.flash, fig.flash_budget),
         ("RAM", fig.ram, fig.ram_budget),

@@ -90,9 +90,23 @@ pub fn details(summary: &str, text: &str) -> String {
     )
 }
 
-/// A paragraph.
+/// A paragraph, its words wrapped at 76 columns.
 pub fn para(text: &str) -> String {
-    format!("{}\n\n", text.trim_end())
+    let mut s = String::new();
+    let mut col = 0;
+    for word in text.split_whitespace() {
+        if col > 0 && col + 1 + word.chars().count() > 76 {
+            s.push('\n');
+            col = 0;
+        } else if col > 0 {
+            s.push(' ');
+            col += 1;
+        }
+        s.push_str(word);
+        col += word.chars().count();
+    }
+    s.push_str("\n\n");
+    s
 }
 
 /// `code`.
@@ -144,5 +158,9 @@ mod tests {
         assert!(details("out", "x\n\n").contains("```text\nx\n```"));
         assert_eq!(f(1.26, 1), "1.3");
         assert_eq!(opt(None, 2), "");
+        let p = para(&"word ".repeat(40));
+        assert!(p.lines().all(|l| l.chars().count() <= 76));
+        assert_eq!(p.split_whitespace().count(), 40);
+        assert!(p.ends_with("word\n\n"));
     }
 }

@@ -45,6 +45,7 @@ mod md;
 mod proc;
 mod pyserial_peer;
 mod sim_speed;
+mod twin;
 mod uart_sim;
 
 use crate::util;

@@ -8,6 +8,7 @@ use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use std::io::Read;
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -15,6 +16,17 @@ use wait_timeout::ChildExt;
 
 /// Pids of the children not yet waited for.
 static LIVE: Mutex<Vec<u32>> = Mutex::new(Vec::new());
+/// Set once a signal has asked the task to stop.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Once the task is interrupted, the child that just ended was stopped by
+/// the signal handler, which is about to exit the process: wait for that
+/// instead of reporting the child's end as a failure.
+pub fn yield_to_interrupt() {
+    while INTERRUPTED.load(Ordering::SeqCst) {
+        std::thread::park();
+    }
+}
 
 /// A child's pid on the list of those to stop on interrupt, for as long
 /// as this lives.
@@ -54,6 +66,7 @@ pub fn stop_children_on_interrupt() -> Result<()> {
         .context("cannot install the signal handlers")?;
     std::thread::spawn(move || {
         if let Some(sig) = signals.forever().next() {
+            INTERRUPTED.store(true, Ordering::SeqCst);
             let pids: Vec<u32> = LIVE.lock().map(|v| v.clone()).unwrap_or_default();
             eprintln!(
                 "bench: interrupted, stopping {} child process(es)",
@@ -135,7 +148,9 @@ fn spawn_wait(cmd: &mut Command, limit: Duration, stdout: bool, stderr: bool) ->
     let err = reader(child.stderr.take());
     // On a time-out the readers are left behind: a grandchild may still
     // hold the pipes open.
-    let status = wait_limited(&mut child, limit, &shown)?;
+    let status = wait_limited(&mut child, limit, &shown);
+    yield_to_interrupt();
+    let status = status?;
     drop(live);
     Ok(Captured {
         status,

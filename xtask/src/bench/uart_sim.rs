@@ -2,7 +2,7 @@
 //! clients, against the wire limit of D23 (figures from [`link`]).
 
 use super::link::{Client, Set};
-use super::md::{self, f, opt, Table};
+use super::md::{self, f, opt, Align, Table};
 use super::wire;
 
 /// The section's heading.
@@ -31,14 +31,24 @@ pub fn render(set: &Set) -> String {
         s.push_str(&md::para("No SDK round ran."));
         return s;
     };
-    let mut t = Table::new(&[
-        "client",
-        "commands/s (all rounds)",
-        &format!("fraction of the {}/s wire limit", f(limit, 1)),
-        "goal",
-        "median round trip (median over rounds), ms",
-        "CPU per command, µs",
-    ]);
+    let mut t = Table::aligned(
+        &[
+            "client",
+            "commands/s (all rounds)",
+            &format!("fraction of the {}/s wire limit", f(limit, 1)),
+            "goal",
+            "median round trip (median over rounds), ms",
+            "CPU per command, µs",
+        ],
+        vec![
+            Align::Left,
+            Align::Right,
+            Align::Right,
+            Align::Left,
+            Align::Right,
+            Align::Right,
+        ],
+    );
     for c in [Client::Sdk, Client::Pyserial] {
         let Some(st) = set.stats(c) else { continue };
         let frac = st.rate / limit;

@@ -160,7 +160,7 @@ impl<T: Link + ?Sized> Link for Box<T> {
 /// Spinning keeps the byte timing exact: sleeping instead overshoots by
 /// 35-80 us a wait on this kind of machine even with the timer slack at
 /// 1 us, which cost more of the wire rate than the spinning's CPU did
-/// (`scripts/bench --only uart_sim`). An interrupted wait counts as done.
+/// (`cargo xtask bench --only uart_sim`). An interrupted wait counts as done.
 pub(crate) fn wait_fds(fds: &mut [nix::poll::PollFd], timeout: Duration) -> io::Result<()> {
     use nix::poll::{poll, PollTimeout};
     let ms = u16::try_from(timeout.as_millis()).unwrap_or(u16::MAX);
