@@ -278,3 +278,23 @@ fn the_wire_limit_is_d23s() {
     assert_eq!(format!("{:.2}", wire::us()), "5729.17");
     assert_eq!(format!("{:.1}", wire::rate()), "174.5");
 }
+
+#[test]
+fn a_missing_tool_fails_unless_skipped() {
+    let ctx = |skip| Ctx {
+        quick: true,
+        skip,
+        work: PathBuf::from("unused"),
+        rover: None,
+        peer: None,
+    };
+    let missing = || -> Result<()> { bail!("valgrind is needed") };
+    let err = ctx(false).need(missing()).unwrap_err();
+    assert!(format!("{err:#}").contains("valgrind is needed"));
+    assert!(format!("{err:#}").contains("--skip"));
+    assert_eq!(
+        ctx(true).need(missing()).unwrap(),
+        Err("valgrind is needed".to_string())
+    );
+    assert_eq!(ctx(false).need(Ok(7)).unwrap(), Ok(7));
+}
