@@ -149,8 +149,6 @@ pub struct Stats {
     pub med_p99: Option<f64>,
     /// Median of max.
     pub med_max: Option<f64>,
-    /// The fastest round trip of all rounds, ms.
-    pub fastest: Option<f64>,
 }
 
 /// The median of some figures.
@@ -225,7 +223,6 @@ impl Set {
             med_p50: med(|r| r.p50_ms),
             med_p99: med(|r| r.p99_ms),
             med_max: med(|r| r.max_ms),
-            fastest: rounds.iter().filter_map(|r| r.min_ms).reduce(f64::min),
         })
     }
 
@@ -675,7 +672,7 @@ pub(super) mod tests {
         assert!((s.twin_per_s - 0.98).abs() < 1e-9);
         assert_eq!(s.preempted, 200);
         assert!((s.med_p50.unwrap() - 5.83).abs() < 1e-9);
-        assert!((s.fastest.unwrap() - 5.77).abs() < 1e-9);
+        assert!((s.med_min.unwrap() - 5.78).abs() < 1e-9);
         let p = set.stats(Client::Pyserial).unwrap();
         assert!((p.cpu_us.unwrap() - 400.0).abs() < 1e-9);
         assert_eq!(set.load_range(), Some((1.1, 1.2)));

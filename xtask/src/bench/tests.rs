@@ -171,7 +171,10 @@ fn ratios_are_computed_from_the_figures() {
     );
     has(&md, "| pyserial | 169.7 | **0.972** |  | 5.840 | 400.0 |");
     has(&md, "| wire time (D23) | 5729.2 | 0.0 | 1.000 |");
-    has(&md, "| fastest of all rounds | 5770.0 | 40.8 | 0.993 |");
+    has(
+        &md,
+        "| fastest (median over rounds of each round's fastest) | 5780.0 | 50.8 | 0.991 |",
+    );
     has(
         &md,
         "| median (median over rounds) | 5830.0 | 100.8 | 0.983 |",

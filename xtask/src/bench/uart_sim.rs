@@ -86,7 +86,10 @@ pub fn render(set: &Set) -> String {
         }
     };
     time_row("wire time (D23)", Some(wire_us));
-    time_row("fastest of all rounds", sdk.fastest.map(|ms| ms * 1e3));
+    time_row(
+        "fastest (median over rounds of each round's fastest)",
+        sdk.med_min.map(|ms| ms * 1e3),
+    );
     time_row(
         "median (median over rounds)",
         sdk.med_p50.map(|ms| ms * 1e3),
