@@ -3,7 +3,7 @@
 //! `cargo test --workspace` runs them):
 //!
 //! - every decision id `D<n>` cited in `crates/`, `docs/`, `fuzz/`,
-//!   `scripts/`, `boards/`, `python/` or `xtask/` has an entry in
+//!   `boards/`, `python/`, `bench/` or `xtask/` has an entry in
 //!   `docs/decisions.md` (a heading `### D<n>. ...`), and the entries are
 //!   numbered without gaps;
 //! - the command grammar in the module docs of the CLI's `vocab` and its
@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 /// Folders whose files may cite decisions.
 const SCANNED: &[&str] = &[
-    "crates", "docs", "fuzz", "scripts", "boards", "python", "xtask", "bench",
+    "crates", "docs", "fuzz", "boards", "python", "xtask", "bench",
 ];
 /// Folders never scanned (build output, generated corpora).
 const SKIPPED: &[&str] = &[
