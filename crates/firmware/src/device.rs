@@ -30,7 +30,7 @@ pub const RADIO_RETRY_MS: u64 = 1000;
 
 /// Where a command came from, and so where its response goes (D24).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Link {
+pub enum Origin {
     /// The UART: a 39-byte response frame.
     Uart,
     /// The BLE GATT profile: a Command Response notification.
@@ -393,7 +393,7 @@ impl<B: Board> Device<B> {
     pub fn command(
         &mut self,
         now: Instant,
-        link: Link,
+        link: Origin,
         id: CommandId,
         mailbox: &Mailbox,
     ) -> Option<ResponseCode> {
@@ -524,7 +524,7 @@ impl<B: Board> Device<B> {
             match self.uart.feed_at(now_us, rest) {
                 Feed::Consumed => break,
                 Feed::Frame { frame, rest: r } => {
-                    self.run_and_respond(Link::Uart, frame.command_id, &frame.mailbox);
+                    self.run_and_respond(Origin::Uart, frame.command_id, &frame.mailbox);
                     rest = r;
                 }
                 Feed::Dropped { rest: r, .. } => rest = r,
@@ -537,7 +537,7 @@ impl<B: Board> Device<B> {
 
     fn run_and_respond(
         &mut self,
-        link: Link,
+        link: Origin,
         id: CommandId,
         mailbox: &Mailbox,
     ) -> Option<ResponseCode> {
@@ -555,7 +555,7 @@ impl<B: Board> Device<B> {
             ResponseCode::Failure | ResponseCode::Unknown(_) => &mut c.failure,
         });
         match link {
-            Link::Uart => {
+            Origin::Uart => {
                 let sensors = if self.telemetry.is_on() {
                     self.sample()
                 } else {
@@ -564,7 +564,7 @@ impl<B: Board> Device<B> {
                 let frame = ResponseFrame::new(id, code, sensors);
                 self.emit(Output::Uart(frame.to_bytes()));
             }
-            Link::Ble => {
+            Origin::Ble => {
                 let rsp = CommandResponse {
                     command_id: id,
                     code,
@@ -879,7 +879,7 @@ impl<B: Board> Device<B> {
                     Ok(id) => {
                         bump(&mut self.counters.ble_commands);
                         let mailbox = self.mailbox;
-                        self.run_and_respond(Link::Ble, id, &mailbox);
+                        self.run_and_respond(Origin::Ble, id, &mailbox);
                     }
                     Err(_) => self.ignore(),
                 }

@@ -225,15 +225,7 @@ pub struct NvmWrite {
     pub outcome: WriteOutcome,
 }
 
-/// The BLE role, chosen by SW1 at each power-on reset (D19).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
-pub enum Role {
-    /// The default: the device connects to a game controller.
-    #[default]
-    Central,
-    /// SW1 held at power-on: a host connects to the device.
-    Peripheral,
-}
+pub use roverhat_protocol::ble::Role;
 
 /// The BLE state the LEDs show (D19).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]

@@ -130,7 +130,7 @@ mod timers;
 pub mod timing;
 
 pub use device::{
-    stick_throttle, Counters, Device, Link, Snapshot, OUTPUT_CAPACITY, RADIO_RETRY_MS,
+    stick_throttle, Counters, Device, Origin, Snapshot, OUTPUT_CAPACITY, RADIO_RETRY_MS,
     SETTINGS_RESET_MS, SYSTEM_RESET_MS, TELEMETRY_GAP_MS, TELEMETRY_PERIOD_MS,
 };
 pub use io::{

@@ -35,6 +35,36 @@ use crate::error::Error;
 use crate::frame::{f32_at, i16_at, u16_at};
 use crate::ids::{CommandId, ResponseCode};
 
+/// The board's BLE role, chosen by SW1 at each power-on reset (D19).
+///
+/// With the `serde` feature it is written as `"central"` or `"peripheral"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
+pub enum Role {
+    /// The default: the board scans for and drives from a game controller
+    /// (D20).
+    #[default]
+    Central,
+    /// SW1 held at power-on: the board advertises the control service and a
+    /// host connects to it (D22).
+    Peripheral,
+}
+
+impl Role {
+    /// The role's name as the guide writes it: `Central` or `Peripheral`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Central => "Central",
+            Role::Peripheral => "Peripheral",
+        }
+    }
+}
+
 /// The base of the project's GATT UUIDs, with the short id bits zero.
 pub const UUID_BASE: u128 = 0xc9dd_0000_70a4_4ca2_bb15_ee43_6024_a55b;
 

@@ -62,10 +62,10 @@ use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use roverhat::protocol::effect;
-use roverhat::sim::{Color, Role, SimHandle};
+use roverhat::sim::{Color, SimHandle};
 use roverhat::{Command, CsaGain, Error, LinkKind, Reading, Rover, Switch, Throttle};
-use roverhat_tui::{Action, App, BleRole, DeviceInfo, Event, KeyCode, KeyKind, Rgb, Sample};
-use roverhat_tui::{LinkStats as TuiStats, Teleop, TeleopConfig};
+use roverhat_tui::{Action, App, DeviceInfo, Event, KeyCode, KeyKind, Rgb, Sample};
+use roverhat_tui::{LinkHealth, Teleop, TeleopConfig};
 
 use crate::keys::Input;
 use crate::{interrupt, Failure};
@@ -662,7 +662,7 @@ impl Session {
         let now = self.start.elapsed();
         let stats = self.rover.stats();
         let per_sec = self.rate.push(now, stats.responses);
-        self.app.set_link_stats(TuiStats {
+        self.app.set_link_stats(LinkHealth {
             commands_per_sec: per_sec,
             latency_p50: stats.latency.p50(),
             latency_p99: stats.latency.p99(),
@@ -678,10 +678,7 @@ impl Session {
         };
         if let Some(twin) = &self.twin {
             let view = twin.view();
-            info.role = Some(match view.role {
-                Role::Central => BleRole::Central,
-                Role::Peripheral => BleRole::Peripheral,
-            });
+            info.role = Some(view.role);
             info.leds = Some(view.leds.0.map(rgb));
             self.gains = view.settings.gains;
         }

@@ -76,7 +76,7 @@ use crate::cli::SimArgs;
 use crate::clock::{Pacer, Speed};
 use crate::link::pty::PtyLink;
 use crate::link::tcp::TcpLink;
-use crate::link::{self, Link, UartLink};
+use crate::link::{self, ByteLink, UartLink};
 use crate::signal::Shutdown;
 use crate::trace::TraceEvent;
 use crate::twin::{Twin, TwinConfig, TwinError};
@@ -160,7 +160,7 @@ impl std::fmt::Display for Endpoint {
 
 struct Port {
     endpoint: Endpoint,
-    link: UartLink<Box<dyn Link + Send>>,
+    link: UartLink<Box<dyn ByteLink + Send>>,
     connected: bool,
 }
 
@@ -197,7 +197,7 @@ impl Server {
             return Err(ServeError::GamepadNeedsCentral);
         }
         let twin = Twin::new(TwinConfig::from_args(args)?)?;
-        let mut transports: Vec<(Endpoint, Box<dyn Link + Send>)> = Vec::new();
+        let mut transports: Vec<(Endpoint, Box<dyn ByteLink + Send>)> = Vec::new();
         if args.tcp.is_none() || args.pty_link.is_some() {
             let pty = PtyLink::open(args.pty_link.as_deref()).map_err(ServeError::Pty)?;
             let endpoint = Endpoint::Pty {

@@ -30,6 +30,7 @@ use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
+use roverhat_protocol::ble::Role;
 use serde::{Deserialize, Serialize};
 
 use crate::link::fault::{Fault, FaultEvent, Way};
@@ -52,16 +53,6 @@ impl From<roverhat_protocol::accumulator::DropReason> for FrameDropReason {
             DropReason::Timeout => FrameDropReason::Timeout,
         }
     }
-}
-
-/// Which link a BLE event is about.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum BleRole {
-    /// The board scans for and connects to a game controller (D19, D20).
-    Central,
-    /// The board advertises and a host connects to it (D19, D22).
-    Peripheral,
 }
 
 /// One event of the twin.
@@ -131,7 +122,7 @@ pub enum TraceEvent {
     /// A BLE link changed state.
     Ble {
         /// Which role's link.
-        role: BleRole,
+        role: Role,
         /// The new state, e.g. `scanning`, `advertising`, `connected`,
         /// `bonded`, `encrypted`, `disconnected`.
         state: String,
@@ -371,7 +362,7 @@ mod tests {
             ),
             (
                 TraceEvent::Ble {
-                    role: BleRole::Peripheral,
+                    role: Role::Peripheral,
                     state: "connected".into(),
                 },
                 r#"{"t_ms":0.0,"event":"ble","role":"peripheral","state":"connected"}"#,

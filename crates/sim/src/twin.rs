@@ -84,7 +84,7 @@ use crate::nvm::{self, MemNvm, Nvm, NvmError};
 use crate::physics::{Plant, PlantConfig, PlantError, Pose};
 #[cfg(feature = "serve")]
 use crate::trace;
-use crate::trace::{BleRole, TraceEvent, TraceWriter};
+use crate::trace::{TraceEvent, TraceWriter};
 
 mod ble;
 mod config;
@@ -212,24 +212,10 @@ fn cause_name(c: ResetCause) -> &'static str {
     }
 }
 
-fn role_name(r: Role) -> &'static str {
-    match r {
-        Role::Central => "Central",
-        Role::Peripheral => "Peripheral",
-    }
-}
-
-fn ble_role(r: Role) -> BleRole {
-    match r {
-        Role::Central => BleRole::Central,
-        Role::Peripheral => BleRole::Peripheral,
-    }
-}
-
-fn peer_role(p: LinkPeer) -> BleRole {
+fn peer_role(p: LinkPeer) -> Role {
     match p {
-        LinkPeer::Host(_) => BleRole::Peripheral,
-        LinkPeer::Controller => BleRole::Central,
+        LinkPeer::Host(_) => Role::Peripheral,
+        LinkPeer::Controller => Role::Central,
     }
 }
 
@@ -376,7 +362,7 @@ impl Twin {
 
     /// Hands a BLE stack event to the firmware now, tracing it.
     fn deliver(&mut self, event: BleEvent<'_>) {
-        let role = ble_role(self.dev.role());
+        let role = self.dev.role();
         let state = match event {
             BleEvent::ScanStarted => Some("scanning"),
             BleEvent::AdvertisingStarted => Some("advertising"),
@@ -483,7 +469,7 @@ impl Twin {
     /// The stack dropped a link: trace it, and tell the firmware if it
     /// still has the link (it does not after its own reset).
     fn link_dropped(&mut self, peer: Option<LinkPeer>) {
-        let role = peer.map_or(ble_role(self.dev.role()), peer_role);
+        let role = peer.map_or(self.dev.role(), peer_role);
         self.trace_event(
             self.now,
             &TraceEvent::Ble {

@@ -28,7 +28,7 @@ use roverhat_protocol::accumulator::{Feed, ResponseAccumulator};
 use roverhat_protocol::command::{Command, DeadZones, Millis, Throttle, TimedThrottle, Timeout};
 use roverhat_protocol::frame::{CommandFrame, COMMAND_FRAME_LEN, RESPONSE_FRAME_LEN};
 use roverhat_protocol::ResponseCode;
-use roverhat_sim::link::{mem, uart_stack, Link};
+use roverhat_sim::link::{mem, uart_stack, ByteLink};
 use roverhat_sim::twin::{Twin, TwinConfig};
 
 const BAUD: u32 = 115_200;

@@ -44,7 +44,7 @@ use roverhat_protocol::crc::xor8;
 use roverhat_protocol::frame::{CommandFrame, COMMAND_FRAME_LEN, RESPONSE_FRAME_LEN};
 use roverhat_protocol::{CommandId, ResponseCode};
 use roverhat_sim::link::fault::{Fault, FaultLink, FaultSpec, Way};
-use roverhat_sim::link::{mem, Link};
+use roverhat_sim::link::{mem, ByteLink};
 use roverhat_sim::twin::{Twin, TwinConfig};
 
 /// One byte on the wire at 115200 baud, 8N1 (10 bits), µs.

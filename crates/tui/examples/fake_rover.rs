@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use roverhat_protocol::command::{Command, CsaGain, Throttle, Timeout};
 use roverhat_tui::terminal::{install_panic_hook, poll_event};
 use roverhat_tui::{
-    Action, App, BleRole, DeviceInfo, Event, LinkStats, Rgb, Sample, Teleop, TerminalGuard,
+    Action, App, DeviceInfo, Event, LinkHealth, Rgb, Role, Sample, Teleop, TerminalGuard,
 };
 
 /// What the pretend rover is doing.
@@ -93,16 +93,16 @@ fn main() -> std::io::Result<()> {
             let sample = rover.sample(now);
             app.push_sample(now, sample);
         }
-        app.set_link_stats(LinkStats {
+        app.set_link_stats(LinkHealth {
             commands_per_sec: rover.sent.len() as f64 / now.as_secs_f64().max(1.0),
             latency_p50: Some(Duration::from_micros(5_900)),
             latency_p99: Some(Duration::from_micros(7_100)),
-            ..LinkStats::default()
+            ..LinkHealth::default()
         });
         app.set_device_info(DeviceInfo {
             transport: "fake rover (in memory)".into(),
             telemetry: rover.telemetry,
-            role: Some(BleRole::Central),
+            role: Some(Role::Central),
             leds: Some([Rgb::BLUE, Rgb::BLUE, Rgb::OFF, Rgb::OFF]),
         });
         term.draw(&app)?;

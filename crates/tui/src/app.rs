@@ -21,7 +21,7 @@ use std::time::Duration;
 use roverhat_protocol::command::{Command, Switch};
 
 use crate::event::{Event, Key, KeyCode, KeyKind};
-use crate::model::{DeviceInfo, History, LinkStats, Sample};
+use crate::model::{DeviceInfo, History, LinkHealth, Sample};
 use crate::teleop::{KeyEffect, Teleop};
 
 /// Something the caller must do.
@@ -50,7 +50,7 @@ pub enum View {
 pub struct App {
     pub(crate) view: View,
     pub(crate) history: History,
-    pub(crate) link: Option<LinkStats>,
+    pub(crate) link: Option<LinkHealth>,
     pub(crate) device: DeviceInfo,
     pub(crate) teleop: Option<Teleop>,
     pub(crate) now: Duration,
@@ -104,7 +104,7 @@ impl App {
     }
 
     /// Replaces the link statistics.
-    pub fn set_link_stats(&mut self, stats: LinkStats) {
+    pub fn set_link_stats(&mut self, stats: LinkHealth) {
         self.link = Some(stats);
     }
 
@@ -121,7 +121,7 @@ impl App {
 
     /// The link statistics last set.
     #[must_use]
-    pub fn link_stats(&self) -> Option<&LinkStats> {
+    pub fn link_stats(&self) -> Option<&LinkHealth> {
         self.link.as_ref()
     }
 

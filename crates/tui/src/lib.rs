@@ -7,7 +7,7 @@
 //! it testable without a terminal or a board.
 //!
 //! - [`event`]: backend-independent input ([`Event`], [`Key`]).
-//! - [`model`]: what the dashboard displays ([`Sample`], [`LinkStats`],
+//! - [`model`]: what the dashboard displays ([`Sample`], [`LinkHealth`],
 //!   [`DeviceInfo`]) and the rolling 30-second history behind its charts.
 //! - [`teleop`]: the driving state machine ([`Teleop`]): keyboard tank and
 //!   arcade driving with key-hold expiry, game-controller stick mapping with
@@ -72,7 +72,7 @@ mod ui;
 
 pub use app::{Action, App, View};
 pub use event::{Event, Key, KeyCode, KeyKind, Modifiers};
-pub use model::{BleRole, DeviceInfo, LinkStats, Rgb, Sample};
+pub use model::{DeviceInfo, LinkHealth, Rgb, Role, Sample};
 pub use teleop::{DriveMode, Speed, Sticks, Teleop, TeleopConfig};
 pub use terminal::TerminalGuard;
 

@@ -91,7 +91,7 @@ impl Sample {
 
 /// How the link to the board is doing, as the caller measures it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct LinkStats {
+pub struct LinkHealth {
     /// Commands answered per second, recently.
     pub commands_per_sec: f64,
     /// Median round-trip time of a command, if any was measured.
@@ -106,25 +106,8 @@ pub struct LinkStats {
     pub resets: u64,
 }
 
-/// The BLE role the board booted in (D19).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum BleRole {
-    /// Scans for and drives from a game controller (the default).
-    Central,
-    /// Advertises the control service to a host.
-    Peripheral,
-}
-
-impl BleRole {
-    /// The role's name.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            BleRole::Central => "Central",
-            BleRole::Peripheral => "Peripheral",
-        }
-    }
-}
+/// The BLE role the board booted in (D19), as the firmware defines it.
+pub use roverhat_protocol::ble::Role;
 
 /// The colour of one RGB LED, 0..=255 a channel (0 is off).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -186,7 +169,7 @@ pub struct DeviceInfo {
     pub telemetry: bool,
     /// The BLE role, where known (the simulator reports it; a real board
     /// only shows it on its LEDs).
-    pub role: Option<BleRole>,
+    pub role: Option<Role>,
     /// RGB1..RGB4, where known.
     pub leds: Option<[Rgb; 4]>,
 }
@@ -195,15 +178,15 @@ pub struct DeviceInfo {
 /// one.
 ///
 /// ```
-/// use roverhat_tui::model::{led_state, BleRole, Rgb};
+/// use roverhat_tui::model::{led_state, Role, Rgb};
 /// let leds = [Rgb::BLUE, Rgb::BLUE, Rgb::OFF, Rgb::OFF];
-/// assert_eq!(led_state(BleRole::Central, &leds), Some("Scanning"));
+/// assert_eq!(led_state(Role::Central, &leds), Some("Scanning"));
 /// ```
 #[must_use]
-pub fn led_state(role: BleRole, leds: &[Rgb; 4]) -> Option<&'static str> {
+pub fn led_state(role: Role, leds: &[Rgb; 4]) -> Option<&'static str> {
     let (on, names): (Rgb, &[&'static str]) = match role {
-        BleRole::Central => (Rgb::BLUE, &["Idle", "Scanning", "Paired"]),
-        BleRole::Peripheral => (Rgb::GREEN, &["Idle", "Advertising", "Paired"]),
+        Role::Central => (Rgb::BLUE, &["Idle", "Scanning", "Paired"]),
+        Role::Peripheral => (Rgb::GREEN, &["Idle", "Advertising", "Paired"]),
     };
     let [l1, l2, l3, l4] = *leds;
     let same = |l: Rgb| l.name() == on.name();
@@ -218,8 +201,8 @@ pub fn led_state(role: BleRole, leds: &[Rgb; 4]) -> Option<&'static str> {
         return names.get(lit - 1).copied();
     }
     match (role, lit, l4.name()) {
-        (BleRole::Central, 3, "cyan") => Some("Bond Saved"),
-        (BleRole::Central, 3, "blue") => Some("Encrypted Pair"),
+        (Role::Central, 3, "cyan") => Some("Bond Saved"),
+        (Role::Central, 3, "blue") => Some("Encrypted Pair"),
         _ => None,
     }
 }
@@ -373,7 +356,7 @@ mod tests {
 
     #[test]
     fn led_states_follow_the_guide_tables() {
-        use BleRole::{Central, Peripheral};
+        use Role::{Central, Peripheral};
         let (b, g, c, o) = (Rgb::BLUE, Rgb::GREEN, Rgb::CYAN, Rgb::OFF);
         assert_eq!(led_state(Central, &[b, o, o, o]), Some("Idle"));
         assert_eq!(led_state(Central, &[b, b, o, o]), Some("Scanning"));

@@ -128,17 +128,17 @@ impl Trace {
 }
 
 /// The board's UART through the SDK's serial transport, and its trace.
-struct Link {
+struct BoardPort {
     port: SerialTransport,
     trace: Trace,
     acc: ResponseAccumulator,
 }
 
-impl Link {
-    fn open(b: &Board) -> Link {
+impl BoardPort {
+    fn open(b: &Board) -> BoardPort {
         let mut port = SerialTransport::open(b.port.clone()).unwrap();
         port.discard_input().unwrap();
-        Link {
+        BoardPort {
             port,
             trace: Trace {
                 path: b.trace.clone(),
@@ -297,7 +297,7 @@ fn rover_ping_and_throttle() {
 #[test]
 fn every_guide_example_frame_answers_success() {
     let Some((_g, b)) = take() else { return };
-    let mut link = Link::open(&b);
+    let mut link = BoardPort::open(&b);
     // The six example frames of the vendor guide (docs/protocol.md, whose
     // bytes crates/protocol/tests/doc_frames.rs checks).
     let un = TimedThrottle::UNCHANGED;
@@ -328,7 +328,7 @@ fn every_guide_example_frame_answers_success() {
 #[test]
 fn unknown_id_is_inv_cmd_and_throttle_101_is_inv_param_with_no_motor_moved() {
     let Some((_g, b)) = take() else { return };
-    let mut link = Link::open(&b);
+    let mut link = BoardPort::open(&b);
     let r =
         link.ask_bytes(&CommandFrame::new(CommandId::from(0x0042), [0; MAILBOX_LEN]).to_bytes());
     assert_eq!(
@@ -362,7 +362,7 @@ fn unknown_id_is_inv_cmd_and_throttle_101_is_inv_param_with_no_motor_moved() {
 #[test]
 fn bad_crc_is_dropped_and_the_next_frame_answered() {
     let Some((_g, b)) = take() else { return };
-    let mut link = Link::open(&b);
+    let mut link = BoardPort::open(&b);
     let mut bad = CommandFrame::from(Command::SetMotor1(t(30))).to_bytes();
     bad[26] ^= 0x55;
     let mut checked = false;
@@ -388,7 +388,7 @@ fn bad_crc_is_dropped_and_the_next_frame_answered() {
 #[test]
 fn a_partial_frame_is_discarded_after_the_inter_byte_timeout() {
     let Some((_g, b)) = take() else { return };
-    let mut link = Link::open(&b);
+    let mut link = BoardPort::open(&b);
     let mark = link.trace.mark();
     let frame = CommandFrame::from(Command::SetMotor1(t(20))).to_bytes();
     link.port.write_all(&frame[..13]).unwrap();
@@ -408,7 +408,7 @@ fn a_partial_frame_is_discarded_after_the_inter_byte_timeout() {
 #[test]
 fn a_finite_throttle_stops_its_motor_on_time() {
     let Some((_g, b)) = take() else { return };
-    let mut link = Link::open(&b);
+    let mut link = BoardPort::open(&b);
     let mark = link.trace.mark();
     let forever = |p| TimedThrottle::new(t(p), Timeout::Forever);
     link.expect(
@@ -435,7 +435,7 @@ fn a_finite_throttle_stops_its_motor_on_time() {
 #[test]
 fn the_reset_window_answers_busy_and_nop_and_telemetry_is_off_after_it() {
     let Some((_g, b)) = take() else { return };
-    let mut link = Link::open(&b);
+    let mut link = BoardPort::open(&b);
     // Telemetry on: responses carry the model's sensors (+1 g on Z).
     let r = link.expect(Command::ControlTelemetry(Switch::On), ResponseCode::Success);
     let z_mg = f64::from(r.sensors.accel[2]) * 0.244;
@@ -478,12 +478,12 @@ fn the_reset_window_answers_busy_and_nop_and_telemetry_is_off_after_it() {
 #[test]
 fn settings_survive_the_reset_and_modi_gates_the_tof() {
     let Some((_g, b)) = take() else { return };
-    let mut link = Link::open(&b);
+    let mut link = BoardPort::open(&b);
     let modi = |state| Command::SetPeripheralState {
         peripheral: Peripheral::Modi,
         state,
     };
-    let tof = |link: &mut Link| {
+    let tof = |link: &mut BoardPort| {
         let r = link.expect(Command::ControlTelemetry(Switch::On), ResponseCode::Success);
         assert_ne!(r.sensors.accel[2], 0, "telemetry on: {:?}", r.sensors);
         r.sensors.tof_mm
@@ -516,7 +516,7 @@ fn settings_survive_the_reset_and_modi_gates_the_tof() {
 #[test]
 fn currents_follow_the_throttle_signed_within_full_scale() {
     let Some((_g, b)) = take() else { return };
-    let mut link = Link::open(&b);
+    let mut link = BoardPort::open(&b);
     link.expect(Command::ControlTelemetry(Switch::On), ResponseCode::Success);
     link.expect(
         Command::SetAll([t(100), t(-50), t(0), t(25)]),

@@ -218,7 +218,7 @@ impl Transport for SerialTransport {
 mod tests {
     use super::*;
     use roverhat_sim::link::pty::PtyLink;
-    use roverhat_sim::link::Link;
+    use roverhat_sim::link::ByteLink;
 
     /// The twin's pseudo-terminal, unpaced, and the port on its other end.
     fn pty_pair() -> (PtyLink, SerialTransport) {

@@ -10,7 +10,7 @@
 //! - a byte the host sends reaches the device at the time its last bit
 //!   would arrive: bytes read from the host at virtual time `t` go on the
 //!   wire at `t` (or behind earlier ones) and come out of
-//!   [`Link::recv`] only once their time has come.
+//!   [`ByteLink::recv`] only once their time has come.
 //!
 //! Times are kept exactly (in units of 1/B µs) and rounded up to whole
 //! microseconds, so a 27-byte frame at 115200 baud, 2343.75 µs, is complete
@@ -18,7 +18,7 @@
 //! the pacing is the same at `--speed max` as in real time.
 //!
 //! ```
-//! use roverhat_sim::link::{baud::BaudLink, mem, Link};
+//! use roverhat_sim::link::{baud::BaudLink, mem, ByteLink};
 //!
 //! # fn main() -> std::io::Result<()> {
 //! let (dev, host) = mem::pair();
@@ -38,7 +38,7 @@ use std::collections::VecDeque;
 use std::io;
 use std::time::Duration;
 
-use super::Link;
+use super::ByteLink;
 
 /// Bits on the wire per byte at 8N1.
 pub const BITS_PER_BYTE: u64 = 10;
@@ -112,7 +112,7 @@ struct Wires {
     to_host: Wire,
 }
 
-impl<L: Link> BaudLink<L> {
+impl<L: ByteLink> BaudLink<L> {
     /// Paces `inner` at `baud` bits per second.
     ///
     /// # Errors
@@ -190,7 +190,7 @@ impl<L: Link> BaudLink<L> {
 
     /// Appends to `out` the bytes already on the wire to the device that
     /// have arrived by `now_us`, without taking anything new from the host
-    /// (unlike [`Link::recv`]); unpaced, there is never anything on the
+    /// (unlike [`ByteLink::recv`]); unpaced, there is never anything on the
     /// wire.
     ///
     /// With [`BaudLink::queue_output`], this lets a serve loop that woke up
@@ -206,14 +206,14 @@ impl<L: Link> BaudLink<L> {
     }
 
     /// Puts bytes the device wrote at virtual time `now_us` on the wire to
-    /// the host, like [`Link::send`], but releases nothing yet, not even
-    /// bytes already due: the next [`Link::poll`] (or `send`) does. A serve
+    /// the host, like [`ByteLink::send`], but releases nothing yet, not even
+    /// bytes already due: the next [`ByteLink::poll`] (or `send`) does. A serve
     /// loop catching up uses it so that no host sees, and answers, anything
     /// before the loop has read the clock it takes the host's next bytes
     /// at. Unpaced, the bytes are handed over at once.
     ///
     /// # Errors
-    /// As [`Link::send`] (only when unpaced).
+    /// As [`ByteLink::send`] (only when unpaced).
     pub fn queue_output(&mut self, now_us: u64, data: &[u8]) -> io::Result<()> {
         let Some(w) = self.wires.as_mut() else {
             return self.inner.send(now_us, data);
@@ -230,7 +230,7 @@ impl<L: Link> BaudLink<L> {
     }
 }
 
-impl<L: Link> Link for BaudLink<L> {
+impl<L: ByteLink> ByteLink for BaudLink<L> {
     fn recv(&mut self, now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
         let Some(w) = self.wires.as_mut() else {
             return self.inner.recv(now_us, out);

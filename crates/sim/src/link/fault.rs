@@ -31,7 +31,7 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use super::Link;
+use super::ByteLink;
 use crate::rng::{SimRng, Stream};
 
 /// Which way faults apply.
@@ -330,7 +330,7 @@ pub struct FaultLink<L> {
     scratch: Vec<u8>,
 }
 
-impl<L: Link> FaultLink<L> {
+impl<L: ByteLink> FaultLink<L> {
     /// Wraps `inner`; the fault decisions follow `seed`.
     #[must_use]
     pub fn new(inner: L, spec: FaultSpec, seed: u64) -> FaultLink<L> {
@@ -384,7 +384,7 @@ impl<L: Link> FaultLink<L> {
     }
 }
 
-impl<L: Link> Link for FaultLink<L> {
+impl<L: ByteLink> ByteLink for FaultLink<L> {
     fn recv(&mut self, now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
         self.scratch.clear();
         self.inner.recv(now_us, &mut self.scratch)?;

@@ -1,7 +1,7 @@
 //! An in-process link: the host end is a handle in the same program.
 //!
 //! ```
-//! use roverhat_sim::link::{mem, Link};
+//! use roverhat_sim::link::{mem, ByteLink};
 //!
 //! # fn main() -> std::io::Result<()> {
 //! let (mut dev, host) = mem::pair();
@@ -19,7 +19,7 @@ use std::collections::VecDeque;
 use std::io;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
-use super::Link;
+use super::ByteLink;
 
 #[derive(Debug, Default)]
 struct Pipes {
@@ -71,13 +71,13 @@ impl MemHost {
         lock(&self.pipes).to_host.drain(..).collect()
     }
 
-    /// Marks the host as gone or back ([`Link::is_connected`]).
+    /// Marks the host as gone or back ([`ByteLink::is_connected`]).
     pub fn set_attached(&self, attached: bool) {
         lock(&self.pipes).host_attached = attached;
     }
 }
 
-impl Link for MemLink {
+impl ByteLink for MemLink {
     fn recv(&mut self, _now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
         out.extend(lock(&self.pipes).to_device.drain(..));
         Ok(())

@@ -1,8 +1,8 @@
 //! Byte links between a host program and the twin's UART.
 //!
-//! A [`Link`] is the UART as the device's side sees it: bytes from the host
-//! come out of [`Link::recv`], bytes the device writes go in through
-//! [`Link::send`]. Every call is given the current virtual time (µs) and
+//! A [`ByteLink`] is the UART as the device's side sees it: bytes from the host
+//! come out of [`ByteLink::recv`], bytes the device writes go in through
+//! [`ByteLink::send`]. Every call is given the current virtual time (µs) and
 //! none blocks. Transports move the bytes to a real host:
 //!
 //! - `pty::PtyLink`: a pseudo-terminal, which host programs open as a
@@ -23,11 +23,11 @@
 //!
 //! # Calling rule
 //!
-//! A serve loop calls, at virtual time `now`: [`Link::recv`] to collect what
-//! the device should see now, [`Link::send`] with what the device wrote,
-//! then [`Link::poll`] so queued output makes progress. It must call again
-//! no later than [`Link::next_deadline`], and may sleep until then (or until
-//! [`Link::wait_readable`] returns) when nothing else is due.
+//! A serve loop calls, at virtual time `now`: [`ByteLink::recv`] to collect what
+//! the device should see now, [`ByteLink::send`] with what the device wrote,
+//! then [`ByteLink::poll`] so queued output makes progress. It must call again
+//! no later than [`ByteLink::next_deadline`], and may sleep until then (or until
+//! [`ByteLink::wait_readable`] returns) when nothing else is due.
 
 use std::io;
 use std::time::Duration;
@@ -49,7 +49,7 @@ pub type UartLink<L> = baud::BaudLink<fault::FaultLink<L>>;
 ///
 /// # Errors
 /// [`io::ErrorKind::InvalidInput`] for a baud rate of 0.
-pub fn uart_stack<L: Link>(
+pub fn uart_stack<L: ByteLink>(
     transport: L,
     baud: Option<u32>,
     faults: Option<fault::FaultSpec>,
@@ -64,7 +64,7 @@ pub fn uart_stack<L: Link>(
 pub const MAX_PENDING_OUTPUT: usize = 64 * 1024;
 
 /// The device's end of a byte stream to a host.
-pub trait Link {
+pub trait ByteLink {
     /// Appends to `out` the bytes from the host that the device receives by
     /// virtual time `now_us`.
     ///
@@ -76,20 +76,20 @@ pub trait Link {
     /// Hands over bytes the device wrote at virtual time `now_us`.
     ///
     /// # Errors
-    /// As for [`Link::recv`].
+    /// As for [`ByteLink::recv`].
     fn send(&mut self, now_us: u64, data: &[u8]) -> io::Result<()>;
 
     /// Moves queued bytes along: releases paced output that is due, retries
     /// writes a busy host refused.
     ///
     /// # Errors
-    /// As for [`Link::recv`].
+    /// As for [`ByteLink::recv`].
     fn poll(&mut self, now_us: u64) -> io::Result<()> {
         let _ = now_us;
         Ok(())
     }
 
-    /// The earliest virtual time at which [`Link::recv`] or [`Link::poll`]
+    /// The earliest virtual time at which [`ByteLink::recv`] or [`ByteLink::poll`]
     /// has something to do that waits only on time, if any.
     fn next_deadline(&self) -> Option<u64> {
         None
@@ -111,7 +111,7 @@ pub trait Link {
     }
 }
 
-impl<T: Link + ?Sized> Link for &mut T {
+impl<T: ByteLink + ?Sized> ByteLink for &mut T {
     fn recv(&mut self, now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
         T::recv(self, now_us, out)
     }
@@ -132,7 +132,7 @@ impl<T: Link + ?Sized> Link for &mut T {
     }
 }
 
-impl<T: Link + ?Sized> Link for Box<T> {
+impl<T: ByteLink + ?Sized> ByteLink for Box<T> {
     fn recv(&mut self, now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
         T::recv(self, now_us, out)
     }

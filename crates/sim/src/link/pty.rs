@@ -30,7 +30,7 @@ use nix::poll::{PollFd, PollFlags};
 use nix::pty::{grantpt, posix_openpt, ptsname_r, unlockpt, PtyMaster};
 use nix::sys::termios::{self, BaudRate, SetArg};
 
-use super::{Link, Pending};
+use super::{ByteLink, Pending};
 
 /// The device's end of a pseudo-terminal.
 #[derive(Debug)]
@@ -134,7 +134,7 @@ impl Drop for PtyLink {
     }
 }
 
-impl Link for PtyLink {
+impl ByteLink for PtyLink {
     fn recv(&mut self, _now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
         let mut buf = [0u8; 1024];
         loop {

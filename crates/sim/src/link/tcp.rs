@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use nix::poll::{PollFd, PollFlags};
 
-use super::{Link, Pending};
+use super::{ByteLink, Pending};
 
 /// The default listening address's IP: loopback only.
 pub const DEFAULT_IP: [u8; 4] = [127, 0, 0, 1];
@@ -132,7 +132,7 @@ impl TcpLink {
     }
 }
 
-impl Link for TcpLink {
+impl ByteLink for TcpLink {
     fn recv(&mut self, _now_us: u64, out: &mut Vec<u8>) -> io::Result<()> {
         // Read first: a client that has just closed is noticed before a
         // new one is judged, so reconnecting never gets refused.

@@ -13,8 +13,8 @@ impl Twin {
             Ok(())
         } else {
             Err(BleApiError::WrongRole {
-                needed: role_name(role),
-                actual: role_name(actual),
+                needed: Role::name(role),
+                actual: Role::name(actual),
             })
         }
     }

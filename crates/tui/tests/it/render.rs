@@ -10,7 +10,7 @@ use ratatui::widgets::Widget;
 use ratatui::Terminal;
 use roverhat_protocol::command::{CsaGain, Throttle};
 use roverhat_tui::{
-    App, BleRole, DeviceInfo, Event, Key, KeyCode, LinkStats, Rgb, Sample, Teleop, View,
+    App, DeviceInfo, Event, Key, KeyCode, LinkHealth, Rgb, Role, Sample, Teleop, View,
 };
 
 fn ms(v: u64) -> Duration {
@@ -40,7 +40,7 @@ fn fill(app: &mut App) {
             },
         );
     }
-    app.set_link_stats(LinkStats {
+    app.set_link_stats(LinkHealth {
         commands_per_sec: 87.25,
         latency_p50: Some(Duration::from_micros(5_900)),
         latency_p99: Some(Duration::from_micros(7_140)),
@@ -51,7 +51,7 @@ fn fill(app: &mut App) {
     app.set_device_info(DeviceInfo {
         transport: "sim tcp 127.0.0.1:7000".into(),
         telemetry: true,
-        role: Some(BleRole::Central),
+        role: Some(Role::Central),
         leds: Some([Rgb::BLUE, Rgb::BLUE, Rgb::OFF, Rgb::OFF]),
     });
 }
@@ -296,7 +296,7 @@ fn extreme_values_render() {
             throttle: [Throttle::MIN, Throttle::MAX, Throttle::ZERO, Throttle::MIN],
         },
     );
-    app.set_link_stats(LinkStats {
+    app.set_link_stats(LinkHealth {
         commands_per_sec: f64::NAN,
         latency_p50: Some(Duration::MAX),
         latency_p99: None,
