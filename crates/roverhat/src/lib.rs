@@ -85,6 +85,7 @@ mod error;
 pub mod reading;
 pub mod sim;
 pub mod stats;
+pub mod stepped;
 pub mod telemetry;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
