@@ -1,9 +1,11 @@
 # Type stubs of the compiled half of the package (crates/python).
 from types import TracebackType
-from typing import Iterator, Optional, Sequence, Tuple, Type
+from typing import Iterator, Optional, Sequence, Tuple, Type, final
 
+__all__ = ["DeadMan", "Reading", "Reply", "Rover", "Sim", "Stats", "Telemetry", "Twin", "__version__"]
 __version__: str
 
+@final
 class Reply:
     """A successful answer."""
 
@@ -16,6 +18,7 @@ class Reply:
     @property
     def reading(self) -> Optional[Reading]: ...
 
+@final
 class Reading:
     """One sample of the board's sensors."""
 
@@ -33,9 +36,10 @@ class Reading:
     def source(self) -> str: ...
     @property
     def is_blank(self) -> bool: ...
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...
     def __hash__(self) -> int: ...
 
+@final
 class Stats:
     """The link's counters and latency percentiles."""
 
@@ -68,6 +72,7 @@ class Stats:
     @property
     def latency_max_s(self) -> Optional[float]: ...
 
+@final
 class Telemetry:
     """Telemetry readings, one per period."""
 
@@ -76,6 +81,7 @@ class Telemetry:
     @property
     def period(self) -> float: ...
 
+@final
 class DeadMan:
     """Motors that run only while the host keeps refreshing them."""
 
@@ -100,6 +106,7 @@ class DeadMan:
         tb: Optional[TracebackType],
     ) -> bool: ...
 
+@final
 class Rover:
     """A RoverHat over one link."""
 
@@ -121,7 +128,7 @@ class Rover:
     def set_peripheral(self, name: str, on: bool) -> Reply: ...
     def set_dead_zones(self, left_x: int, left_y: int, right_x: int, right_y: int) -> Reply: ...
     def set_csa_gains(self, codes: Sequence[int]) -> Reply: ...
-    def send_raw(self, command: int, mailbox: bytes = b"") -> Reply: ...
+    def send_raw(self, command: int, mailbox: Optional[bytes] = None) -> Reply: ...
     def read_sensors(self) -> Reading: ...
     def telemetry(self, period: float = 0.05) -> Telemetry: ...
     @property
@@ -141,10 +148,11 @@ class Rover:
         tb: Optional[TracebackType],
     ) -> bool: ...
 
+@final
 class Sim:
     """The digital twin on the wall clock."""
 
-    def __init__(self, seed: int = 0, speed: float = 1.0) -> None: ...
+    def __new__(cls, seed: int = 0, speed: float = 1.0) -> Sim: ...
     def rover(self) -> Rover: ...
     @property
     def speed(self) -> float: ...
@@ -155,10 +163,11 @@ class Sim:
     @property
     def pose(self) -> Tuple[float, float, float]: ...
 
+@final
 class Twin:
     """The digital twin in virtual time."""
 
-    def __init__(self, seed: int = 0) -> None: ...
+    def __new__(cls, seed: int = 0) -> Twin: ...
     def step(self, seconds: float) -> None: ...
     def rover(self) -> Rover: ...
     @property

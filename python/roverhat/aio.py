@@ -122,7 +122,7 @@ class Rover:
     async def set_csa_gains(self, codes: Sequence[int]) -> Reply:
         return await asyncio.to_thread(self.sync.set_csa_gains, tuple(codes))
 
-    async def send_raw(self, command: int, mailbox: bytes = b"") -> Reply:
+    async def send_raw(self, command: int, mailbox: Optional[bytes] = None) -> Reply:
         return await asyncio.to_thread(self.sync.send_raw, command, mailbox)
 
     async def read_sensors(self) -> Reading:

@@ -10,6 +10,7 @@ the same seed and actions give the same observations, bit for bit.
 - observation (float32): acceleration X, Y, Z (m/s^2), angular rate X, Y, Z
   (rad/s), the TOF distance (m, 0 when out of range), the four motor
   currents (A) -- what the board reports, noise included;
+- bounds: what the board can report (``HIGH``), the TOF 0 and up;
 - reward: metres driven forward in the step; hitting a wall costs 1 and
   ends the episode; an episode is cut off after ``max_steps`` steps.
 
@@ -34,6 +35,11 @@ __all__ = ["RoverEnv"]
 
 Obs = NDArray[np.float32]
 
+# The largest values the board can report: +/-8 g and +/-500 dps full scale
+# with some headroom of the 16-bit range (D17), the 16-bit TOF in metres,
+# 6.6 A at the lowest current-sense gain (D16).
+HIGH = np.array((80.0,) * 3 + (10.1,) * 3 + (65.535,) + (6.6,) * 4, dtype=np.float32)
+
 
 def observation(reading: Reading) -> Obs:
     """The observation vector of one reading."""
@@ -55,7 +61,9 @@ class RoverEnv(gymnasium.Env[Obs, Obs]):
         self.dt = dt
         self.max_steps = max_steps
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(11,), dtype=np.float32)
+        low = -HIGH
+        low[6] = 0.0
+        self.observation_space = spaces.Box(low, HIGH, dtype=np.float32)
         self.twin: Optional[Twin] = None
         self.rover: Optional[Rover] = None
         self._steps = 0

@@ -4,12 +4,13 @@ pseudo-terminal, in a subprocess."""
 from __future__ import annotations
 
 import os
-import selectors
+import queue
 import shutil
 import subprocess
+import threading
 import time
 from pathlib import Path
-from typing import Iterator, List
+from typing import Dict, Iterator, List
 
 import pytest
 
@@ -43,23 +44,28 @@ class Served:
             stderr=subprocess.PIPE,
             text=True,
         )
-        self.banner: dict = {}
+        self.lines: "queue.Queue[str]" = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+        self.banner: Dict[str, str] = {}
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.put(line)
 
     def wait_for(self, key: str, timeout: float = 20.0) -> str:
-        assert self.proc.stdout is not None
-        sel = selectors.DefaultSelector()
-        sel.register(self.proc.stdout, selectors.EVENT_READ)
         end = time.monotonic() + timeout
         while key not in self.banner:
             left = end - time.monotonic()
-            if left <= 0 or self.proc.poll() is not None:
-                err = self.proc.stderr.read() if self.proc.poll() is not None and self.proc.stderr else ""
+            try:
+                line = self.lines.get(timeout=max(left, 0.01))
+            except queue.Empty:
+                self.stop()
+                err = self.proc.stderr.read() if self.proc.stderr else ""
                 pytest.fail(f"`rover sim` printed no {key!r} line: {err}")
-            if sel.select(left):
-                line = self.proc.stdout.readline()
-                if ":" in line:
-                    k, v = line.split(":", 1)
-                    self.banner[k.strip()] = v.strip()
+            if ":" in line:
+                k, v = line.split(":", 1)
+                self.banner[k.strip()] = v.strip()
         return self.banner[key]
 
     def stop(self) -> None:
@@ -83,9 +89,10 @@ def tcp_sim() -> Iterator[Served]:
 
 @pytest.fixture
 def pty_sim(tmp_path: Path) -> Iterator[Path]:
-    """`rover sim --pty-link PATH`: the twin behind a pseudo-terminal."""
+    """`rover sim --baud 115200 --pty-link PATH`: the twin behind a
+    pseudo-terminal, paced as the wire would be."""
     link = tmp_path / "rover"
-    s = Served(["--pty-link", str(link)])
+    s = Served(["--baud", "115200", "--pty-link", str(link)])
     s.wait_for("pty-link")
     yield link
     s.stop()

@@ -14,7 +14,7 @@ import pytest
 import roverhat
 from roverhat import errors
 
-from .conftest import Served
+from conftest import Served
 
 HIERARCHY = [
     # class, parent, builtin base, exit code

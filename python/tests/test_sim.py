@@ -138,7 +138,7 @@ def test_deadman(sim: roverhat.Sim) -> None:
         assert math.isclose(dm.timeout_s, 0.25) and math.isclose(dm.period_s, 0.1)
         dm.drive((40, 40, 40, 40))
         assert sim.throttles == (40, 40, 40, 40)
-        dm.hold(0.2)  # 2 virtual seconds: far past the timeout, kept alive
+        dm.hold(2.0)  # virtual seconds (0.2 s at 10x): far past the timeout
         assert sim.throttles == (40, 40, 40, 40)
         assert dm.refreshes >= 10
         assert dm.throttles == (40, 40, 40, 40)

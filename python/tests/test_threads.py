@@ -8,7 +8,7 @@ from typing import List
 
 import roverhat
 
-from .conftest import Served
+from conftest import Served
 
 
 def hammer(rover: roverhat.Rover, n: int, errors: List[BaseException], motor: int) -> None:

@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import math
-from typing import List, Tuple
+from typing import Any, List, Tuple
 
 import pytest
 
 import roverhat
 
 
-def episode(seed: int) -> List[Tuple[object, ...]]:
+def episode(seed: int) -> List[Tuple[Any, ...]]:
     twin = roverhat.Twin(seed=seed)
     rover = twin.rover()
     rover.set_telemetry(True)
-    out: List[Tuple[object, ...]] = []
+    out: List[Tuple[Any, ...]] = []
     for i in range(40):
         rover.set_all((60, 60 - i, 60, 60 - i))
         twin.step(0.05)

@@ -6,6 +6,8 @@ import pytest
 
 import roverhat
 
+from conftest import Served
+
 
 class Boom(Exception):
     pass
@@ -53,8 +55,18 @@ def test_exit_keeps_the_exception_when_the_kill_fails() -> None:
             raise Boom()
 
 
-def test_exit_raises_a_failed_kill_after_a_normal_block() -> None:
+def test_exit_after_close_is_quiet() -> None:
     rover = roverhat.Twin(seed=1).rover()
-    with pytest.raises(roverhat.UsageError):
+    with rover:
+        rover.close()
+    assert rover.closed
+
+
+def test_exit_raises_a_failed_kill_after_a_normal_block() -> None:
+    served = Served(["--tcp", "127.0.0.1:0"])
+    rover = roverhat.Rover.connect_tcp(served.wait_for("tcp"))
+    with pytest.raises(ConnectionError):
         with rover:
-            rover.close()
+            rover.nop()
+            served.stop()  # the kill on exit finds the link gone
+    assert rover.closed

@@ -301,8 +301,9 @@ impl Rover {
 
     /// Sends any command id (0..0xFFFF) with up to 20 mailbox bytes (the
     /// rest zero), unchecked: the board answers as it sees fit.
-    #[pyo3(signature = (command, mailbox = b"".as_slice()))]
-    fn send_raw(&self, py: Python<'_>, command: i64, mailbox: &[u8]) -> PyResult<Reply> {
+    #[pyo3(signature = (command, mailbox = None))]
+    fn send_raw(&self, py: Python<'_>, command: i64, mailbox: Option<&[u8]>) -> PyResult<Reply> {
+        let mailbox = mailbox.unwrap_or_default();
         let id = u16::try_from(command).map_err(|_| {
             Failure::Value(format!(
                 "command id {command} is out of range 0..=0xFFFF; nothing was sent"
