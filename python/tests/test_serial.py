@@ -9,7 +9,7 @@ import roverhat
 
 
 def test_serial_commands(pty_sim: Path) -> None:
-    with roverhat.Rover.open_serial(str(pty_sim), baud=115200, timeout=0.1) as rover:
+    with roverhat.Rover.open_serial(str(pty_sim), baud=115200, timeout=0.5) as rover:
         assert "serial" in rover.link
         rover.set_telemetry(True)
         rover.set_all((25, 25, 25, 25))

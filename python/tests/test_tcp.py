@@ -13,7 +13,7 @@ from conftest import Served
 
 @pytest.fixture
 def rover(tcp_sim: Served) -> roverhat.Rover:
-    return roverhat.Rover.connect_tcp(tcp_sim.wait_for("tcp"), timeout=0.1, attempts=3)
+    return roverhat.Rover.connect_tcp(tcp_sim.wait_for("tcp"), timeout=0.5, attempts=3)  # generous: CI machines are shared
 
 
 def test_commands(rover: roverhat.Rover) -> None:

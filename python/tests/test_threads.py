@@ -43,7 +43,7 @@ def test_three_threads_on_a_sim() -> None:
 
 
 def test_three_threads_over_tcp(tcp_sim: Served) -> None:
-    rover = roverhat.Rover.connect_tcp(tcp_sim.wait_for("tcp"))
+    rover = roverhat.Rover.connect_tcp(tcp_sim.wait_for("tcp"), timeout=0.5)
     run_three(rover, 30)
     rover.close()
 

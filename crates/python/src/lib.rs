@@ -136,9 +136,8 @@ impl Failure {
         };
         let hint = hint_of(&message).to_owned();
         let make = || -> PyResult<PyErr> {
-            let module = ERRORS.get_or_try_init(py, || {
-                py.import("roverhat.errors").map(Bound::unbind)
-            })?;
+            let module =
+                ERRORS.get_or_try_init(py, || py.import("roverhat.errors").map(Bound::unbind))?;
             let cls = module.bind(py).getattr(class)?;
             let exc = cls.call1((message.clone(), hint.clone(), command))?;
             Ok(PyErr::from_value(exc))
@@ -149,7 +148,10 @@ impl Failure {
 
 /// Runs `f` with the interpreter released and turns its failure into the
 /// Python exception.
-pub(crate) fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Result<T> + Send) -> PyResult<T> {
+pub(crate) fn detached<T: Send>(
+    py: Python<'_>,
+    f: impl FnOnce() -> Result<T> + Send,
+) -> PyResult<T> {
     py.detach(f).map_err(|e| e.into_py(py))
 }
 
@@ -195,9 +197,8 @@ impl Clock {
                 Ok(())
             }
             Clock::Wall { speed } => {
-                let scale = |x: Duration| {
-                    Duration::try_from_secs_f64(x.as_secs_f64() / speed).unwrap_or(x)
-                };
+                let scale =
+                    |x: Duration| Duration::try_from_secs_f64(x.as_secs_f64() / speed).unwrap_or(x);
                 let start = Instant::now();
                 let end = start + scale(d);
                 let mut next = every.as_ref().map(|(p, _)| start + scale(*p));
@@ -270,7 +271,11 @@ mod tests {
                 "PortNotFoundError",
                 "check the cable",
             ),
-            (Error::LinkLost, "LinkLostError", "the board stopped its motors"),
+            (
+                Error::LinkLost,
+                "LinkLostError",
+                "the board stopped its motors",
+            ),
         ];
         for (e, class, hint) in cases {
             assert_eq!(class_of(&e).0, class);

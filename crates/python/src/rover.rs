@@ -12,8 +12,8 @@ use roverhat::protocol::command::Field;
 use roverhat::protocol::Error as WireError;
 use roverhat::transport::{SerialTransport, TcpTransport};
 use roverhat::{
-    Config, CsaGain, DeadZones, Error, Millis, Motor, Peripheral, Switch, Throttle,
-    TimedThrottle, Timeout,
+    Config, CsaGain, DeadZones, Error, Millis, Motor, Peripheral, Switch, Throttle, TimedThrottle,
+    Timeout,
 };
 
 use crate::values::{Reading, Reply, Stats};
@@ -33,7 +33,10 @@ pub(crate) struct Shared {
 
 impl Shared {
     /// Runs `f` on the client (blocking: call inside `detach`).
-    fn with<T>(&self, f: impl FnOnce(&mut roverhat::Rover) -> std::result::Result<T, Error>) -> Result<T> {
+    fn with<T>(
+        &self,
+        f: impl FnOnce(&mut roverhat::Rover) -> std::result::Result<T, Error>,
+    ) -> Result<T> {
         let mut guard = lock(&self.rover);
         let rover = guard.as_mut().ok_or_else(|| {
             Failure::Usage(format!(
@@ -49,7 +52,11 @@ fn throttle(value: i64) -> Result<Throttle> {
     Ok(Throttle::new(value)?)
 }
 
-fn four<T: Copy>(what: &str, values: &[i64], f: impl Fn(usize, i64) -> Result<T>) -> Result<[T; 4]> {
+fn four<T: Copy>(
+    what: &str,
+    values: &[i64],
+    f: impl Fn(usize, i64) -> Result<T>,
+) -> Result<[T; 4]> {
     let [a, b, c, d] = <[i64; 4]>::try_from(values).map_err(|_| {
         Failure::Value(format!(
             "{what} takes 4 values, for motors 1..4 (got {}); nothing was sent",
@@ -206,8 +213,13 @@ impl Rover {
         throttles_percent: Vec<i64>,
         wait: bool,
     ) -> PyResult<Reply> {
-        let (ms, t) = (|| Ok((board_millis("run_for", seconds)?, throttles(&throttles_percent)?)))()
-            .map_err(|e: Failure| e.into_py(py))?;
+        let (ms, t) = (|| {
+            Ok((
+                board_millis("run_for", seconds)?,
+                throttles(&throttles_percent)?,
+            ))
+        })()
+        .map_err(|e: Failure| e.into_py(py))?;
         let timeout = Timeout::After(ms);
         let reply = self.reply(py, move |r| {
             r.set_all_finite(t.map(|t| TimedThrottle::new(t, timeout)))
@@ -369,7 +381,8 @@ impl Rover {
         Ok(DeadMan {
             shared: Arc::clone(&self.shared),
             timeout: ms,
-            period: Duration::from_millis(u64::from(ms.get()) * 2 / 5).max(Duration::from_millis(1)),
+            period: Duration::from_millis(u64::from(ms.get()) * 2 / 5)
+                .max(Duration::from_millis(1)),
             state: Arc::new(DmState::default()),
         })
     }
@@ -502,7 +515,11 @@ impl DeadMan {
         if thread.is_some() || *lock(&self.state.stop) {
             return;
         }
-        let (shared, state, timeout) = (Arc::clone(&self.shared), Arc::clone(&self.state), self.timeout);
+        let (shared, state, timeout) = (
+            Arc::clone(&self.shared),
+            Arc::clone(&self.state),
+            self.timeout,
+        );
         let period = Duration::try_from_secs_f64(self.period.as_secs_f64() / speed)
             .unwrap_or(self.period)
             .max(Duration::from_millis(1));

@@ -56,7 +56,8 @@ impl Sim {
     /// A rover on the twin's UART, with the client's reset waits scaled to
     /// the speed.
     fn rover(&self) -> Rover {
-        let r = roverhat::Rover::new(self.handle.transport()).with_config(self.handle.client_config());
+        let r =
+            roverhat::Rover::new(self.handle.transport()).with_config(self.handle.client_config());
         Rover::from_sdk(
             r,
             Clock::Wall {
@@ -130,7 +131,8 @@ impl Twin {
     /// twin instead of sleeping; a command inside a reset window raises
     /// `BusyError` at once (step past the window and send again).
     fn rover(&self) -> Rover {
-        let r = roverhat::Rover::new(self.twin.transport()).with_config(SteppedTwin::client_config());
+        let r =
+            roverhat::Rover::new(self.twin.transport()).with_config(SteppedTwin::client_config());
         Rover::from_sdk(r, Clock::Virtual(self.twin.clone()))
     }
 

@@ -241,7 +241,16 @@ mod tests {
         rover.set_peripheral(Peripheral::Modi, Switch::On).unwrap();
         // D10: inside the 500 ms window everything but NOP and Kill is BUSY.
         let err = rover.set_all([Throttle::new(10).unwrap(); 4]).unwrap_err();
-        assert!(matches!(err, Error::Busy { command: CommandId::SetAll, .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                Error::Busy {
+                    command: CommandId::SetAll,
+                    ..
+                }
+            ),
+            "{err}"
+        );
         rover.kill().unwrap();
         twin.step(Duration::from_millis(600));
         rover.set_all([Throttle::new(10).unwrap(); 4]).unwrap();
