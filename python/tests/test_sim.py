@@ -132,15 +132,18 @@ def test_stats(sim: roverhat.Sim) -> None:
     assert rover.stats.commands == 0
 
 
-def test_deadman(sim: roverhat.Sim) -> None:
+def test_deadman() -> None:
+    # Real time: 150 ms of slack between a refresh and the timeout, enough
+    # for a loaded machine.
+    sim = roverhat.Sim(seed=1)
     rover = sim.rover()
     with rover.deadman(timeout=0.25) as dm:
         assert math.isclose(dm.timeout_s, 0.25) and math.isclose(dm.period_s, 0.1)
         dm.drive((40, 40, 40, 40))
         assert sim.throttles == (40, 40, 40, 40)
-        dm.hold(2.0)  # virtual seconds (0.2 s at 10x): far past the timeout
+        dm.hold(0.6)  # far past the timeout
         assert sim.throttles == (40, 40, 40, 40)
-        assert dm.refreshes >= 10
+        assert dm.refreshes >= 4
         assert dm.throttles == (40, 40, 40, 40)
     assert sim.throttles == (0, 0, 0, 0)
     # Without refreshes the board stops the motors by itself.

@@ -13,7 +13,8 @@ from conftest import Served
 
 @pytest.fixture
 def rover(tcp_sim: Served) -> roverhat.Rover:
-    return roverhat.Rover.connect_tcp(tcp_sim.wait_for("tcp"), timeout=0.5, attempts=3)  # generous: CI machines are shared
+    # A generous timeout: CI machines are shared.
+    return roverhat.Rover.connect_tcp(tcp_sim.wait_for("tcp"), timeout=0.5, attempts=3)
 
 
 def test_commands(rover: roverhat.Rover) -> None:
