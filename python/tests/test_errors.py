@@ -191,3 +191,26 @@ def test_ctrl_c_ends_a_long_wait() -> None:
     assert time.monotonic() - t0 < 2.0
     assert p.returncode == 0
     assert out.strip() == "stopped (0, 0, 0, 0)"
+
+
+def test_ctrl_c_ends_a_long_step_of_the_twin() -> None:
+    import sys
+
+    code = (
+        "import roverhat, sys\n"
+        "twin = roverhat.Twin(seed=1)\n"
+        "twin.rover().set_all((40, 40, 40, 40))\n"
+        "print('stepping', flush=True)\n"
+        "try:\n"
+        "    twin.step(1e9)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('stopped', twin.time_s < 1e9, flush=True); sys.exit(0)\n"
+        "sys.exit(1)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert p.stdout is not None
+    assert p.stdout.readline().strip() == "stepping"
+    time.sleep(0.3)
+    p.send_signal(2)
+    out, _ = p.communicate(timeout=10)
+    assert p.returncode == 0 and out.strip() == "stopped True"

@@ -184,30 +184,40 @@ impl Clock {
     ) -> PyResult<()> {
         match self {
             Clock::Virtual(twin) => {
+                // In pieces, so that Ctrl-C ends a long run too.
+                let step = |py: Python<'_>, d: Duration| -> PyResult<()> {
+                    let mut left = d;
+                    while !left.is_zero() {
+                        let piece = left.min(VIRTUAL_PIECE);
+                        py.detach(|| twin.step(piece));
+                        left -= piece;
+                        py.check_signals()?;
+                    }
+                    Ok(())
+                };
                 let mut left = d;
                 if let Some((period, f)) = every.as_mut() {
                     let period = (*period).max(Duration::from_micros(1));
                     while left >= period {
-                        py.detach(|| twin.step(period));
+                        step(py, period)?;
                         left -= period;
                         f(py)?;
                     }
                 }
-                py.detach(|| twin.step(left));
-                Ok(())
+                step(py, left)
             }
             Clock::Wall { speed } => {
                 let scale =
                     |x: Duration| Duration::try_from_secs_f64(x.as_secs_f64() / speed).unwrap_or(x);
                 let start = Instant::now();
-                let end = start + scale(d);
-                let mut next = every.as_ref().map(|(p, _)| start + scale(*p));
+                let end = later(start, scale(d));
+                let mut next = every.as_ref().map(|(p, _)| later(start, scale(*p)));
                 loop {
                     let now = Instant::now();
                     if let (Some(at), Some((period, f))) = (next, every.as_mut()) {
                         if now >= at {
                             f(py)?;
-                            next = Some(at + scale(*period).max(Duration::from_millis(1)));
+                            next = Some(later(at, scale(*period).max(Duration::from_millis(1))));
                         }
                     }
                     if now >= end {
@@ -220,6 +230,16 @@ impl Clock {
             }
         }
     }
+}
+
+/// The longest piece of virtual time stepped between two looks for signals.
+const VIRTUAL_PIECE: Duration = Duration::from_secs(1);
+
+/// `at + d`, or a century after `at` where that would not fit.
+fn later(at: Instant, d: Duration) -> Instant {
+    at.checked_add(d)
+        .or_else(|| at.checked_add(Duration::from_secs(100 * 365 * 24 * 3600)))
+        .unwrap_or(at)
 }
 
 /// A duration from seconds given in Python: finite and not negative.

@@ -7,7 +7,7 @@ use roverhat::sim::{SimHandle, TwinConfig, TwinView, SPEED_RANGE};
 use roverhat::stepped::SteppedTwin;
 
 use crate::rover::Rover;
-use crate::{detached, Clock, Failure};
+use crate::{Clock, Failure};
 
 fn config(seed: u64) -> TwinConfig {
     TwinConfig::default().with_seed(seed)
@@ -118,12 +118,8 @@ impl Twin {
     /// Moves virtual time forward by `seconds`: the rover drives, the
     /// board's timers fire.
     fn step(&self, py: Python<'_>, seconds: f64) -> PyResult<()> {
-        let twin = &self.twin;
-        detached(py, || {
-            let d = crate::seconds("step", seconds)?;
-            twin.step(d);
-            Ok(())
-        })
+        let d = crate::seconds("step", seconds).map_err(|e| e.into_py(py))?;
+        Clock::Virtual(self.twin.clone()).wait(py, d, None)
     }
 
     /// A rover whose commands the twin answers at its current virtual time.
