@@ -14,6 +14,15 @@ own CPU time (user + system, getrusage) over the command loop alone, plus
 cpu_per_command_us.
 
 Usage: python_ping.py PORT [--count N] [--timeout SECONDS]
+
+Against the same twin as the pyserial peer, rounds taking turns:
+
+    cargo build --release -p rover-cli
+    python3 -m venv venv && venv/bin/pip install . -r bench/requirements.txt
+    target/release/rover sim --baud 115200 --pty-link /tmp/rover-pty --nvm :memory: &
+    python3 bench/cpu_time.py py-cpu.json venv/bin/python bench/python_ping.py /tmp/rover-pty --count 1500
+    python3 bench/cpu_time.py ps-cpu.json venv/bin/python bench/pyserial_ping.py /tmp/rover-pty --count 1500
+    kill %1
 """
 
 import argparse
