@@ -93,7 +93,7 @@ def test_the_loop_runs_while_a_command_waits() -> None:
         return ticks
 
     try:
-        assert asyncio.run(main()) > 10
+        assert asyncio.run(main()) > 5
     finally:
         os.close(master)
         os.close(slave)

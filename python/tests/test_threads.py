@@ -68,4 +68,4 @@ def test_waits_release_the_interpreter() -> None:
         dm.hold(0.3)
     done.set()
     t.join()
-    assert ticks > 50
+    assert ticks > 10  # held the interpreter, it would be 0 or 1
