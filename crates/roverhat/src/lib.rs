@@ -73,6 +73,8 @@ pub mod reading;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod stats;
+#[cfg(feature = "sim")]
+pub mod stepped;
 pub mod telemetry;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
