@@ -99,6 +99,15 @@ pub fn f32_value(v: f32) -> Value {
     decimal_value(&format!("{v}"))
 }
 
+/// One line of `--json` output: a value of one of the output types (each
+/// `#[derive(Serialize)]`) as compact JSON.
+#[must_use]
+pub fn to_json<T: serde::Serialize>(value: &T) -> String {
+    // Serializing these types cannot fail (string keys, finite numbers);
+    // an empty object is printed if it ever did.
+    serde_json::to_string(value).unwrap_or_else(|_| String::from("{}"))
+}
+
 /// A decimal written as text, as a JSON number (`null` if it is not one).
 #[must_use]
 pub fn decimal_value(text: &str) -> Value {

@@ -10,7 +10,22 @@ use std::time::Duration;
 
 use clap::{Args, Subcommand};
 use roverhat::BleError;
-use serde_json::json;
+use serde::Serialize;
+
+/// One device in `rover ble scan --json`.
+#[derive(Serialize)]
+struct SeenJson<'a> {
+    address: &'a str,
+    name: Option<&'a str>,
+    rssi_dbm: Option<i16>,
+    roverhat: bool,
+}
+
+/// `rover ble scan --json`.
+#[derive(Serialize)]
+struct ScanJson<'a> {
+    devices: Vec<SeenJson<'a>>,
+}
 
 use crate::{Console, Exit, Failure};
 
@@ -54,11 +69,16 @@ pub fn run(cmd: &BleCommand, json: bool, con: &mut Console<'_>) -> Exit {
     };
     let shown: Vec<&Seen> = seen.iter().filter(|s| args.all || s.roverhat).collect();
     let text = if json {
-        let list: Vec<_> = shown
+        let devices = shown
             .iter()
-            .map(|s| json!({"address": s.address, "name": s.name, "rssi_dbm": s.rssi, "roverhat": s.roverhat}))
+            .map(|s| SeenJson {
+                address: &s.address,
+                name: s.name.as_deref(),
+                rssi_dbm: s.rssi,
+                roverhat: s.roverhat,
+            })
             .collect();
-        format!("{}\n", json!({ "devices": list }))
+        format!("{}\n", crate::output::to_json(&ScanJson { devices }))
     } else if shown.is_empty() {
         format!(
             "no RoverHat heard in {:?} ({} other device(s); --all lists them): boot the board \

@@ -24,7 +24,16 @@ use std::time::Duration;
 
 use clap::Args;
 use roverhat_tui::{App, Teleop};
-use serde_json::json;
+use serde::Serialize;
+use serde_json::Value;
+
+/// One frame of `rover dashboard --json` (the text screen, line by line).
+#[derive(Serialize)]
+struct TextFrame<'a> {
+    frame: u64,
+    t_s: Value,
+    lines: Vec<&'a str>,
+}
 
 use crate::drive::{have_terminal, render_text, run_terminal, DriveArgs};
 use crate::keys::{Input, NoInput, ScriptInput};
@@ -170,10 +179,13 @@ fn print_frames(
             let lines: Vec<&str> = text.lines().collect();
             format!(
                 "{}\n",
-                json!({
-                    "frame": i,
-                    "t_s": crate::output::decimal_value(&format!("{:.3}", session.elapsed().as_secs_f64())),
-                    "lines": lines,
+                crate::output::to_json(&TextFrame {
+                    frame: i,
+                    t_s: crate::output::decimal_value(&format!(
+                        "{:.3}",
+                        session.elapsed().as_secs_f64()
+                    )),
+                    lines,
                 })
             )
         } else {

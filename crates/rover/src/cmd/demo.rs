@@ -30,7 +30,8 @@ use clap::Args;
 use roverhat::sim::{SimHandle, TwinConfig, TwinView};
 use roverhat::{Error, Peripheral, Reading, Rover, Switch, Throttle, TimedThrottle, Timeout};
 use roverhat_protocol::units;
-use serde_json::json;
+use serde::Serialize;
+use serde_json::Value;
 
 use crate::output::decimal_value;
 use crate::sim::client_config;
@@ -73,6 +74,31 @@ const NOTHING_MM: u16 = 4000;
 const COAST_S: f64 = 0.03;
 /// Longest a leg may take, virtual.
 const LEG_LIMIT: Duration = Duration::from_secs(20);
+
+/// `rover demo --json`: the mission's summary.
+#[derive(Serialize)]
+struct SummaryJson {
+    completed: bool,
+    distance_m: Value,
+    final_pose: Option<PoseJson>,
+    min_tof_mm: Option<u16>,
+    peak_currents_a: [Value; 4],
+    turned_deg: Value,
+    virtual_s: Value,
+    wall_s: Value,
+    commands_sent: u64,
+    errors: u64,
+    timeouts: u64,
+    link: String,
+}
+
+/// Where the twin's rover ended.
+#[derive(Serialize)]
+struct PoseJson {
+    x_m: Value,
+    y_m: Value,
+    heading_deg: Value,
+}
 
 /// What the mission measured.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -432,19 +458,23 @@ pub fn run(args: &DemoArgs, json: bool, con: &mut Console<'_>) -> Exit {
         let r2 = |v: f64| decimal_value(&format!("{v:.3}"));
         format!(
             "{}\n",
-            json!({
-                "completed": s.completed,
-                "distance_m": r2(s.distance_m),
-                "final_pose": s.final_pose.map(|(x, y, h)| json!({"x_m": r2(x), "y_m": r2(y), "heading_deg": r2(h)})),
-                "min_tof_mm": s.min_tof_mm,
-                "peak_currents_a": s.peak_currents_a.iter().map(|c| r2(f64::from(*c))).collect::<Vec<_>>(),
-                "turned_deg": r2(s.turned_deg),
-                "virtual_s": r2(s.virtual_s),
-                "wall_s": r2(wall_s),
-                "commands_sent": s.commands,
-                "errors": s.errors,
-                "timeouts": s.timeouts,
-                "link": m.rover.link_name(),
+            crate::output::to_json(&SummaryJson {
+                completed: s.completed,
+                distance_m: r2(s.distance_m),
+                final_pose: s.final_pose.map(|(x, y, h)| PoseJson {
+                    x_m: r2(x),
+                    y_m: r2(y),
+                    heading_deg: r2(h),
+                }),
+                min_tof_mm: s.min_tof_mm,
+                peak_currents_a: s.peak_currents_a.map(|c| r2(f64::from(c))),
+                turned_deg: r2(s.turned_deg),
+                virtual_s: r2(s.virtual_s),
+                wall_s: r2(wall_s),
+                commands_sent: s.commands,
+                errors: s.errors,
+                timeouts: s.timeouts,
+                link: m.rover.link_name(),
             })
         )
     } else {

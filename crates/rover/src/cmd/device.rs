@@ -23,12 +23,25 @@
 use clap::{Args, Subcommand};
 use roverhat::{Error, Reply, Rover};
 use roverhat_protocol::ResponseCode;
-use serde_json::{json, Map, Value};
+use serde_json::{Map, Value};
 
 use crate::link::LinkArgs;
 use crate::output::{millis_text, millis_value, sensor_json, sensor_lines};
 use crate::vocab::{self, Request};
 use crate::{Console, Exit, Failure};
+
+/// `--json` output of a command the board refused.
+#[derive(serde::Serialize)]
+struct DeviceRefusal {
+    link: String,
+    command_id: u16,
+    command: &'static str,
+    response_code: u16,
+    response: &'static str,
+    ok: bool,
+    error: String,
+    hint: Option<&'static str>,
+}
 
 /// The device commands of `rover`, one per word of the vocabulary.
 #[derive(Debug, Clone, Subcommand)]
@@ -123,17 +136,17 @@ pub fn send(req: &Request, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
         Err(e) => {
             if json {
                 if let Some(code) = device_code(&e) {
-                    let v = json!({
-                        "link": rover.link_name(),
-                        "command_id": req.command_id().value(),
-                        "command": req.command_id().name(),
-                        "response_code": code.value(),
-                        "response": code.name(),
-                        "ok": false,
-                        "error": e.to_string(),
-                        "hint": e.hint(),
-                    });
-                    con.print(&format!("{v}\n"));
+                    let v = DeviceRefusal {
+                        link: rover.link_name(),
+                        command_id: req.command_id().value(),
+                        command: req.command_id().name(),
+                        response_code: code.value(),
+                        response: code.name(),
+                        ok: false,
+                        error: e.to_string(),
+                        hint: e.hint(),
+                    };
+                    con.print(&format!("{}\n", crate::output::to_json(&v)));
                 }
             }
             con.fail(&Failure::Sdk(e))

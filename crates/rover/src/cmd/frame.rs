@@ -26,6 +26,13 @@ use crate::output::{f32_value, line, sensor_json, sensor_lines};
 use crate::vocab::{CommandWords, GRAMMAR};
 use crate::{hex, Report};
 
+/// `rover frame encode --json`.
+#[derive(serde::Serialize)]
+struct Encoded {
+    command_id: u16,
+    bytes: Vec<u8>,
+}
+
 /// The subcommands of `rover frame`.
 #[derive(Debug, Clone, Subcommand)]
 pub enum FrameCommand {
@@ -70,11 +77,11 @@ pub fn encode(args: &EncodeArgs, json: bool) -> Report {
         Ok(req) => {
             let bytes = req.frame().to_bytes();
             if json {
-                let v = json!({
-                    "command_id": req.command_id().value(),
-                    "bytes": bytes.to_vec(),
-                });
-                Report::ok(format!("{v}\n"))
+                let v = Encoded {
+                    command_id: req.command_id().value(),
+                    bytes: bytes.to_vec(),
+                };
+                Report::ok(format!("{}\n", crate::output::to_json(&v)))
             } else {
                 Report::ok(format!("{}\n", hex::guide_notation(&bytes)))
             }

@@ -15,7 +15,8 @@
 
 use std::path::Path;
 
-use serde_json::{json, Value};
+use serde::Serialize;
+use serde_json::Value;
 use serialport::SerialPortType;
 
 use crate::{Console, Exit};
@@ -37,6 +38,25 @@ pub struct PortInfo {
     pub serial_number: Option<String>,
     /// For a link such as `/dev/serial0`: the port it points to.
     pub target: Option<String>,
+}
+
+/// One port in `rover ports --json`.
+#[derive(Serialize)]
+struct PortJson<'a> {
+    name: &'a str,
+    kind: &'static str,
+    usb_vid: Option<u16>,
+    usb_pid: Option<u16>,
+    manufacturer: Option<&'a str>,
+    product: Option<&'a str>,
+    serial_number: Option<&'a str>,
+    target: Option<&'a str>,
+}
+
+/// `rover ports --json`.
+#[derive(Serialize)]
+struct PortsJson {
+    ports: Vec<Value>,
 }
 
 impl PortInfo {
@@ -78,16 +98,17 @@ impl PortInfo {
     /// The port as a JSON object.
     #[must_use]
     pub fn to_json(&self) -> Value {
-        json!({
-            "name": self.name,
-            "kind": self.kind,
-            "usb_vid": self.usb_id.map(|(v, _)| v),
-            "usb_pid": self.usb_id.map(|(_, p)| p),
-            "manufacturer": self.manufacturer,
-            "product": self.product,
-            "serial_number": self.serial_number,
-            "target": self.target,
+        serde_json::to_value(PortJson {
+            name: &self.name,
+            kind: self.kind,
+            usb_vid: self.usb_id.map(|(v, _)| v),
+            usb_pid: self.usb_id.map(|(_, p)| p),
+            manufacturer: self.manufacturer.as_deref(),
+            product: self.product.as_deref(),
+            serial_number: self.serial_number.as_deref(),
+            target: self.target.as_deref(),
         })
+        .unwrap_or(Value::Null)
     }
 }
 
@@ -139,8 +160,10 @@ pub fn list() -> Vec<PortInfo> {
 pub fn run(json: bool, con: &mut Console<'_>) -> Exit {
     let ports = list();
     let text = if json {
-        let v = json!({ "ports": ports.iter().map(PortInfo::to_json).collect::<Vec<_>>() });
-        format!("{v}\n")
+        let v = PortsJson {
+            ports: ports.iter().map(PortInfo::to_json).collect(),
+        };
+        format!("{}\n", crate::output::to_json(&v))
     } else if ports.is_empty() {
         String::from(
             "no serial ports found; check the cable or adapter, and on a Raspberry Pi enable \

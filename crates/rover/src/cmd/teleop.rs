@@ -41,7 +41,8 @@
 use clap::Args;
 use roverhat::Command;
 use roverhat_tui::{App, Teleop, View};
-use serde_json::json;
+use serde::Serialize;
+use serde_json::Value;
 
 use crate::drive::{have_terminal, run_terminal, DriveArgs};
 use crate::keys::ScriptInput;
@@ -49,6 +50,28 @@ use crate::link::LinkArgs;
 use crate::output::decimal_value;
 use crate::session::{Ended, Flow, Sent, Session, SessionConfig};
 use crate::{interrupt, Console, Exit, Failure};
+
+/// The last line of `rover teleop --json`.
+#[derive(Serialize)]
+struct TeleopSummary {
+    summary: bool,
+    ended: &'static str,
+    commands_sent: u64,
+    failed: u64,
+    link: String,
+    stopped: bool,
+}
+
+/// One line of `rover teleop --json`: a command the session sent.
+#[derive(Serialize)]
+struct TeleopStep<'a> {
+    t_s: Value,
+    command_id: u16,
+    sent: &'static str,
+    throttle: Option<[i8; 4]>,
+    ok: bool,
+    error: Option<&'a str>,
+}
 
 /// Arguments of `rover teleop`.
 #[derive(Debug, Clone, Args)]
@@ -148,13 +171,13 @@ pub fn run(args: &TeleopArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
     let line = if json {
         format!(
             "{}\n",
-            json!({
-                "summary": true,
-                "ended": why,
-                "commands_sent": sent,
-                "failed": failed,
-                "link": session.rover().link_name(),
-                "stopped": finish.is_ok(),
+            crate::output::to_json(&TeleopSummary {
+                summary: true,
+                ended: why,
+                commands_sent: sent,
+                failed,
+                link: session.rover().link_name(),
+                stopped: finish.is_ok(),
             })
         )
     } else {
@@ -212,13 +235,13 @@ impl Printer {
             let line = if self.json {
                 format!(
                     "{}\n",
-                    json!({
-                        "t_s": decimal_value(&format!("{t:.3}")),
-                        "command_id": s.command.id().value(),
-                        "sent": word,
-                        "throttle": throttle,
-                        "ok": s.error.is_none(),
-                        "error": s.error,
+                    crate::output::to_json(&TeleopStep {
+                        t_s: decimal_value(&format!("{t:.3}")),
+                        command_id: s.command.id().value(),
+                        sent: word,
+                        throttle,
+                        ok: s.error.is_none(),
+                        error: s.error.as_deref(),
                     })
                 )
             } else {

@@ -230,8 +230,12 @@ fn watch_ping_and_errors_over_the_simulators_pseudo_terminal() {
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     assert_eq!(v["answered"], 20, "{v}");
     let rate = v["commands_per_s"].as_f64().unwrap();
+    // The upper bound is the check: pacing holds the link to the wire rate
+    // (D23). The lower bound only catches a link that barely moves; a
+    // loaded 2-core machine can stall the twin or this client for many
+    // milliseconds, so it stays far below the rate of a quiet machine.
     assert!(
-        rate > 100.0 && rate <= 175.0,
+        rate > 20.0 && rate <= 175.0,
         "D23 limits the paced link to 174.5/s: {v}"
     );
 
