@@ -16,6 +16,7 @@ mod common;
 mod ble;
 mod ble_telemetry;
 mod deadman;
+mod hardware;
 mod sim;
 mod tcp;
 mod uart;
