@@ -124,16 +124,20 @@ pub fn test(args: &TestArgs) -> Result<()> {
 
 /// Builds the board's image (release) and returns its path.
 pub fn build() -> Result<PathBuf> {
+    build_with(util::run)
+}
+
+/// [`build`], the cargo command run by `run` (the bench runs it under a
+/// time limit).
+pub fn build_with(run: impl FnOnce(&mut Command) -> Result<()>) -> Result<PathBuf> {
     util::ensure_target(footprint::TARGET)?;
     let target_dir = util::target_dir().join("boards");
     // The board's own `.cargo/config.toml` (target, linker script) applies
     // only when cargo runs inside its directory.
-    util::run(
-        util::cargo()
-            .current_dir(util::root().join(BOARD_DIR))
-            .args(["build", "-q", "--release", "--locked", "--target-dir"])
-            .arg(&target_dir),
-    )?;
+    run(util::cargo()
+        .current_dir(util::root().join(BOARD_DIR))
+        .args(["build", "-q", "--release", "--locked", "--target-dir"])
+        .arg(&target_dir))?;
     let elf = target_dir
         .join(footprint::TARGET)
         .join("release")
@@ -146,10 +150,14 @@ pub fn build() -> Result<PathBuf> {
 
 /// The board image's figures for the footprint report.
 pub fn footprint(size: &str, top: usize) -> Result<footprint::Figures> {
-    let elf = build()?;
+    footprint_of(size, &build()?, top)
+}
+
+/// The figures of the board image at `elf`, against its budgets.
+pub fn footprint_of(size: &str, elf: &Path, top: usize) -> Result<footprint::Figures> {
     let mut f = footprint::measure(
         size,
-        &elf,
+        elf,
         "the mps2-an386 board image (boards/qemu-mps2-an386)",
         top,
     )?;
@@ -173,6 +181,18 @@ impl Emulator {
     /// UART1 to `trace` (or nowhere). Fails when QEMU is missing or does
     /// not come up within 10 s.
     pub fn start(elf: &Path, link: &Path, trace: Option<&Path>) -> Result<Emulator> {
+        Self::start_guarded(elf, link, trace, |_| ()).map(|(emu, ())| emu)
+    }
+
+    /// [`Emulator::start`], handing QEMU's pid to `guard` as soon as it
+    /// runs; the guard comes back with the emulator (the bench puts the pid
+    /// on its list of children to stop on a signal).
+    pub fn start_guarded<G>(
+        elf: &Path,
+        link: &Path,
+        trace: Option<&Path>,
+        guard: impl FnOnce(u32) -> G,
+    ) -> Result<(Emulator, G)> {
         if !util::have(QEMU) {
             bail!("{QEMU} not found: install it (Debian: apt-get install qemu-system-arm)");
         }
@@ -202,6 +222,7 @@ impl Emulator {
         let child = cmd
             .spawn()
             .with_context(|| format!("cannot start {QEMU}"))?;
+        let guard = guard(child.id());
         // From here on, dropping `emu` on an error stops QEMU.
         let mut emu = Emulator {
             child,
@@ -220,9 +241,22 @@ impl Emulator {
         warm_up(&emu.pty)?;
         std::os::unix::fs::symlink(&emu.pty, link)
             .with_context(|| format!("cannot link {} to {}", link.display(), emu.pty))?;
-        Ok(emu)
+        Ok((emu, guard))
+    }
+
+    /// Fails when QEMU is no longer running.
+    pub fn check_alive(&mut self) -> Result<()> {
+        if let Some(status) = self.child.try_wait()? {
+            bail!("{QEMU} ended on its own ({status})");
+        }
+        Ok(())
     }
 }
+
+/// The name of the QEMU program.
+pub const PROGRAM: &str = QEMU;
+/// The emulated machine.
+pub const BOARD: &str = MACHINE;
 
 impl Drop for Emulator {
     fn drop(&mut self) {

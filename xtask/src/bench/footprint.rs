@@ -1,18 +1,31 @@
 //! Firmware flash and RAM on a Cortex-M4F, measured as `cargo xtask
-//! footprint` does ([`crate::footprint`]), reported beside the budgets.
+//! footprint` does ([`crate::footprint`]) for both of its images: the core
+//! on stub hardware (the minimal board of `examples/footprint`) and the
+//! board image that QEMU runs (`boards/qemu-mps2-an386`), each beside its
+//! budgets.
 
 use super::md::{self, f, Align, Table};
 use super::{proc, Ctx, Measured};
-use crate::footprint::{self as fp, Figures};
-use crate::util;
+use crate::footprint as fp;
+use crate::{qemu, util};
 use anyhow::Result;
+use serde::{Deserialize, Serialize};
 use std::time::Duration;
+
+/// The figures of both images.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct Figures {
+    /// The core on stub hardware (`examples/footprint`).
+    pub minimal: fp::Figures,
+    /// The board image of `boards/qemu-mps2-an386`.
+    pub board: fp::Figures,
+}
 
 /// The section's heading.
 pub const TITLE: &str = "Firmware footprint";
 
-/// Builds the image and sizes it; a budget overrun is a figure here, not
-/// a failure (`cargo xtask footprint` fails on it).
+/// Builds the images and sizes them; a budget overrun is a figure here,
+/// not a failure (`cargo xtask footprint` fails on it).
 pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
     let size = match ctx.need(fp::tools())? {
         Ok(s) => s,
@@ -37,31 +50,45 @@ pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
         .join(fp::TARGET)
         .join(fp::PROFILE)
         .join("examples/footprint");
-    let mut figures = fp::measure(
+    let mut minimal = fp::measure(
         &size,
         &elf,
         "core on stub hardware (examples/footprint)",
         15,
     )?;
-    figures.flash_budget = fp::FLASH_BUDGET;
-    figures.ram_budget = fp::RAM_BUDGET;
-    Ok(Measured::Measured(figures))
+    minimal.flash_budget = fp::FLASH_BUDGET;
+    minimal.ram_budget = fp::RAM_BUDGET;
+    let board_elf = qemu::build_with(|cmd| proc::run(cmd, Duration::from_secs(45 * 60)))?;
+    let board = qemu::footprint_of(&size, &board_elf, 15)?;
+    Ok(Measured::Measured(Figures { minimal, board }))
 }
 
 /// The section's body.
 pub fn render(fig: &Figures) -> String {
     let mut s = md::para(&format!(
-        "The firmware core with stub hardware, built for a Cortex-M4F (`{}`) with the \
-         workspace's `{}` profile, sized by `llvm-size`: flash = text + data, RAM = data + \
-         bss (without the stack).",
+        "Two images built for a Cortex-M4F (`{}`), sized by `llvm-size`: flash = text + \
+         data, RAM = data + bss (without the stack). The minimal board is the firmware \
+         core with stub hardware (`crates/firmware/examples/footprint.rs`, the \
+         workspace's `{}` profile); the board image is the core with its drivers as \
+         QEMU runs it (`{}`, release).",
         fp::TARGET,
-        fp::PROFILE
+        fp::PROFILE,
+        qemu::BOARD_DIR
     ));
     s.push_str(&md::commands(&["cargo xtask footprint"]));
     let kib = |b: u64| f(b as f64 / 1024.0, 1);
     let mut t = Table::aligned(
-        &["", "bytes", "KiB", "budget, KiB", "used of budget", "goal"],
+        &[
+            "image",
+            "",
+            "bytes",
+            "KiB",
+            "budget, KiB",
+            "used of budget",
+            "goal",
+        ],
         vec![
+            Align::Left,
             Align::Left,
             Align::Right,
             Align::Right,
@@ -70,25 +97,38 @@ pub fn render(fig: &Figures) -> String {
             Align::Left,
         ],
     );
-    for (name, bytes, budget) in [
-        ("flash", fig.flash, fig.flash_budget),
-        ("RAM", fig.ram, fig.ram_budget),
+    for (label, img) in [
+        ("minimal board", &fig.minimal),
+        ("QEMU board image", &fig.board),
     ] {
-        let used = if budget > 0 {
-            format!("{} %", f(bytes as f64 / budget as f64 * 100.0, 0))
-        } else {
-            String::new()
-        };
-        t.row([
-            name.to_string(),
-            bytes.to_string(),
-            kib(bytes),
-            kib(budget),
-            used,
-            format!("within budget: {}", md::verdict(bytes < budget)),
-        ]);
+        for (name, bytes, budget) in [
+            ("flash", img.flash, img.flash_budget),
+            ("RAM", img.ram, img.ram_budget),
+        ] {
+            let used = if budget > 0 {
+                format!("{} %", f(bytes as f64 / budget as f64 * 100.0, 0))
+            } else {
+                String::new()
+            };
+            t.row([
+                label.to_string(),
+                name.to_string(),
+                bytes.to_string(),
+                kib(bytes),
+                kib(budget),
+                used,
+                format!("within budget: {}", md::verdict(bytes < budget)),
+            ]);
+        }
     }
     s.push_str(&t.render());
-    s.push_str(&md::details("cargo xtask footprint output", &fp::text(fig)));
+    s.push_str(&md::details(
+        "cargo xtask footprint output, minimal board",
+        &fp::text(&fig.minimal),
+    ));
+    s.push_str(&md::details(
+        "cargo xtask footprint output, QEMU board image",
+        &fp::text(&fig.board),
+    ));
     s
 }

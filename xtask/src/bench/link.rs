@@ -391,7 +391,7 @@ pub(super) fn read(path: String) -> Option<String> {
 }
 
 /// Builds the release `rover` once.
-fn rover(ctx: &mut Ctx) -> Result<PathBuf> {
+pub(super) fn rover(ctx: &mut Ctx) -> Result<PathBuf> {
     if let Some(r) = &ctx.rover {
         return Ok(r.clone());
     }

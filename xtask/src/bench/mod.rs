@@ -18,14 +18,16 @@
 //! | `pyserial_peer` | `bench/pyserial_ping.py` (venv from `bench/requirements.txt`) beside the SDK, same run |
 //! | `host_overhead` | round trips and CPU per command without pacing |
 //! | `sim_speed` | virtual over real time of the twin unpaced (`twin_speed`) |
-//! | `footprint` | flash and RAM on `thumbv7em-none-eabihf` (as `cargo xtask footprint`) |
+//! | `footprint` | flash and RAM on `thumbv7em-none-eabihf` of the minimal board and the QEMU board image (as `cargo xtask footprint`) |
+//! | `qemu` | `rover ping` against the board image on QEMU `mps2-an386` beside the twin, unpaced and at 115200 baud |
 //!
 //! The link sections (`uart_sim`, `pyserial_peer`, `host_overhead`) build
 //! the release `rover` once and run `rover sim` in the background; a guard
 //! stops it however the task ends, and Ctrl-C stops every child. Every
 //! child runs under a time limit.
 //!
-//! A missing tool (valgrind, python3-venv, the thumb target, llvm-size) is
+//! A missing tool (valgrind, python3-venv, the thumb target, llvm-size,
+//! qemu-system-arm) is
 //! installed when possible (apt as root) and otherwise fails the run;
 //! `--skip` reports that section as not measured instead.
 //!
@@ -44,6 +46,7 @@ mod machine;
 mod md;
 mod proc;
 mod pyserial_peer;
+mod qemu;
 mod sim_speed;
 mod twin;
 mod uart_sim;
@@ -55,7 +58,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// The sections, in report order.
-pub const SECTIONS: [&str; 9] = [
+pub const SECTIONS: [&str; 10] = [
     "machine",
     "accumulators",
     "firmware_core",
@@ -65,6 +68,7 @@ pub const SECTIONS: [&str; 9] = [
     "host_overhead",
     "sim_speed",
     "footprint",
+    "qemu",
 ];
 
 /// Options of `cargo xtask bench`.
@@ -159,8 +163,10 @@ pub struct Report {
     pub unpaced: Option<Measured<link::Set>>,
     /// The twin's speed factor.
     pub sim_speed: Option<Measured<sim_speed::Figures>>,
-    /// Firmware flash and RAM.
-    pub footprint: Option<Measured<crate::footprint::Figures>>,
+    /// Firmware flash and RAM, both images.
+    pub footprint: Option<Measured<footprint::Figures>>,
+    /// `rover ping` against QEMU and the twin.
+    pub qemu: Option<Measured<qemu::Figures>>,
     /// Wall time of the whole run, s.
     pub run_time_s: u64,
 }
@@ -274,6 +280,7 @@ fn measure(args: &Args, sections: Vec<String>) -> Result<Report> {
         unpaced: None,
         sim_speed: None,
         footprint: None,
+        qemu: None,
         run_time_s: 0,
     };
     for s in &sections {
@@ -298,6 +305,7 @@ fn measure_one(ctx: &mut Ctx, r: &mut Report, section: &str) -> Result<()> {
         "host_overhead" => r.unpaced = Some(link::measure(ctx, link::Setting::Unpaced)?),
         "sim_speed" => r.sim_speed = Some(sim_speed::measure(ctx)?),
         "footprint" => r.footprint = Some(footprint::measure(ctx)?),
+        "qemu" => r.qemu = Some(qemu::measure(ctx)?),
         other => bail!("no such section: {other}"),
     }
     Ok(())
@@ -352,6 +360,7 @@ pub fn render(r: &Report) -> String {
             ),
             "sim_speed" => section(sim_speed::TITLE, r.sim_speed.as_ref(), sim_speed::render),
             "footprint" => section(footprint::TITLE, r.footprint.as_ref(), footprint::render),
+            "qemu" => section(qemu::TITLE, r.qemu.as_ref(), qemu::render),
             _ => String::new(),
         });
     }

@@ -97,20 +97,36 @@ pub fn report() -> Report {
             factor: 7146.0,
             printed: "600 virtual s ... speed factor 7146x\n".into(),
         })),
-        footprint: Some(Measured::Measured(crate::footprint::Figures {
-            image: "core".into(),
-            text: 14148,
-            data: 0,
-            bss: 1896,
-            flash: 14148,
-            ram: 1896,
-            flash_budget: 24 * 1024,
-            ram_budget: 4 * 1024,
-            flash_by_origin: Default::default(),
-            ram_by_origin: Default::default(),
-            largest: vec![],
+        footprint: Some(Measured::Measured(footprint::Figures {
+            minimal: image("core", 14148, 0, 1896, 24, 4),
+            board: image("board", 20480, 8, 3064, 32, 8),
         })),
+        qemu: Some(Measured::Measured(qemu::tests::figures())),
         run_time_s: 101,
+    }
+}
+
+/// One image's sizes, budgets in KiB.
+fn image(
+    name: &str,
+    text: u64,
+    data: u64,
+    bss: u64,
+    flash_kib: u64,
+    ram_kib: u64,
+) -> crate::footprint::Figures {
+    crate::footprint::Figures {
+        image: name.into(),
+        text,
+        data,
+        bss,
+        flash: text + data,
+        ram: data + bss,
+        flash_budget: flash_kib * 1024,
+        ram_budget: ram_kib * 1024,
+        flash_by_origin: [("roverhat_firmware".to_string(), text / 2)].into(),
+        ram_by_origin: Default::default(),
+        largest: vec![(text / 4, "T".into(), format!("{name}::main"))],
     }
 }
 
@@ -134,6 +150,7 @@ fn sections_come_in_report_order() {
             "## Host overhead (no baud pacing)",
             "## Simulator speed factor",
             "## Firmware footprint",
+            "## The firmware on an emulated board (QEMU mps2-an386)",
         ]
     );
     assert!(md.starts_with("# Benchmarks\n"));
@@ -189,11 +206,29 @@ fn ratios_are_computed_from_the_figures() {
     has(&md, "| CPU per command, µs | 200.0 | 400.0 | 2.00 |");
     // (0.1075 + 0.1075) s over 1001 commands.
     has(&md, " | 214.8 |");
-    // Footprint beside its budget.
+    // Footprint: both images, each beside its budgets.
     has(
         &md,
-        "| flash | 14148 | 13.8 | 24.0 | 58 % | within budget: met |",
+        "| minimal board | flash | 14148 | 13.8 | 24.0 | 58 % | within budget: met |",
     );
+    has(
+        &md,
+        "| minimal board | RAM | 1896 | 1.9 | 4.0 | 46 % | within budget: met |",
+    );
+    // 20488 of 32768 bytes of flash, 3072 of 8192 of RAM.
+    has(
+        &md,
+        "| QEMU board image | flash | 20488 | 20.0 | 32.0 | 63 % | within budget: met |",
+    );
+    has(
+        &md,
+        "| QEMU board image | RAM | 3072 | 3.0 | 8.0 | 38 % | within budget: met |",
+    );
+    has(
+        &md,
+        "<summary>cargo xtask footprint output, QEMU board image</summary>",
+    );
+    has(&md, "target: thumbv7em-none-eabihf, image: board\n");
     has(&md, "Speed factor: **7146x** real time.");
 }
 
@@ -224,6 +259,11 @@ fn each_figure_has_its_command() {
         "cargo run --release -p roverhat-sim --example twin_speed -- 600\n",
     );
     has(&md, "```sh\ncargo xtask footprint\n```");
+    has(&md, "`cargo xtask qemu --pty-link /tmp/qemu-uart0 &` then ");
+    has(
+        &md,
+        "rover --port /tmp/qemu-uart0 ping --count 2000 --json`",
+    );
 }
 
 #[test]
@@ -256,6 +296,14 @@ fn sections_not_measured_say_why() {
         "## pyserial peer client\n\nNot measured (`--skip`): python3 with venv is needed.\n",
     );
     assert!(!md.contains("## Firmware footprint"));
+    r.qemu = Some(Measured::NotMeasured {
+        why: "qemu-system-arm is needed".into(),
+    });
+    r.sections.push("qemu".into());
+    has(
+        &render(&r),
+        "## The firmware on an emulated board (QEMU mps2-an386)\n\nNot measured (`--skip`): qemu-system-arm is needed.\n",
+    );
 }
 
 #[test]
