@@ -409,7 +409,8 @@ pub(super) mod tests {
             "| twin (`rover sim --baud 115200`) | 115200 baud | 2000 / 2000 | 0 | 5.750 | 11.500 | 173.9 |"
         ), "{}", rows[2]);
         assert!(rows[2].contains("rover sim --baud 115200 --pty-link /tmp/rover-pty"));
-        assert!(md.contains("QEMU emulator version 7.2.15 (`mps2-an386`"));
-        assert!(md.contains("174.5 commands/s (D23)"));
+        let words = md.split_whitespace().collect::<Vec<_>>().join(" ");
+        assert!(words.contains("QEMU emulator version 7.2.15 (`mps2-an386`"));
+        assert!(words.contains("174.5 commands/s (D23)"));
     }
 }
