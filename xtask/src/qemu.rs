@@ -119,6 +119,21 @@ pub fn test(args: &TestArgs) -> Result<()> {
             .env("ROVERHAT_QEMU", "1")
             .env("ROVERHAT_QEMU_PORT", &link)
             .env("ROVERHAT_QEMU_TRACE", &trace),
+    )?;
+    // The SDK's real-board test, with the emulated board as the board.
+    util::run(
+        util::cargo()
+            .args([
+                "test",
+                "-p",
+                "roverhat",
+                "--test",
+                "it",
+                "--",
+                "hardware::",
+                "--test-threads=1",
+            ])
+            .env("ROVERHAT_TEST_PORT", &link),
     )
 }
 
