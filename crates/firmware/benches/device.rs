@@ -14,8 +14,7 @@
     clippy::unwrap_used,
     clippy::expect_used,
     clippy::panic,
-    clippy::indexing_slicing,
-    clippy::unreachable
+    clippy::indexing_slicing
 )]
 
 use std::hint::black_box;

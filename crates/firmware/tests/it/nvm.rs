@@ -127,7 +127,7 @@ fn d18_power_cut_at_every_write_step_gives_old_or_new() {
                 Command::SetDeadZones(d) => new.dead_zones = d,
                 Command::SetCsaGains(g) => new.gains = g,
                 Command::SetPeripheralState { state, .. } => new.modi = state,
-                _ => unreachable!(),
+                other => panic!("not a settings command: {other:?}"),
             }
             let mut seen_old = 0;
             let mut seen_new = 0;

@@ -340,7 +340,7 @@ fn teleop_script_against_the_fake_board_and_the_twin() {
         .find(|c| matches!(c, Command::SetAllFinite(m) if m[0].throttle.get() == 30))
         .expect("no drive");
     let Command::SetAllFinite(m) = drive else {
-        unreachable!()
+        panic!("not a 0x0014: {drive:?}")
     };
     assert!(m
         .iter()
