@@ -1,12 +1,9 @@
 //! Frame accumulator throughput (divan, `crates/protocol/benches/accumulators.rs`).
 
-use super::divan::{self, Row};
+use super::divan;
 use super::md::{self, code, f, Align, Table};
-use super::{proc, Ctx, Measured};
-use crate::util;
+use super::{Ctx, Measured};
 use anyhow::Result;
-use serde::{Deserialize, Serialize};
-use std::time::Duration;
 
 /// The section's heading.
 pub const TITLE: &str = "Frame accumulator throughput";
@@ -34,16 +31,8 @@ pub const BIG: u64 = 1024 * 1024;
 /// for the time per byte to count as constant.
 pub const SCALING_GOAL: f64 = 0.10;
 
-/// The figures.
-#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
-pub struct Figures {
-    /// divan samples per benchmark.
-    pub samples: u32,
-    /// Every benchmark's medians.
-    pub rows: Vec<Row>,
-    /// divan's output.
-    pub raw: String,
-}
+/// The figures: one divan run.
+pub type Figures = divan::Figures;
 
 impl Figures {
     /// Median bytes a second of one kind, accumulator and size.
@@ -91,32 +80,9 @@ impl Figures {
     }
 }
 
-fn args(samples: u32) -> Vec<String> {
-    vec!["--sample-count".into(), samples.to_string()]
-}
-
 /// Runs the bench.
 pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
-    let samples = if ctx.quick { 20 } else { 200 };
-    let raw = proc::output(
-        util::cargo()
-            .args([
-                "bench",
-                "-q",
-                "-p",
-                "roverhat-protocol",
-                "--bench",
-                "accumulators",
-                "--",
-            ])
-            .args(args(samples)),
-        Duration::from_secs(45 * 60),
-    )?;
-    let rows = divan::parse(&raw);
-    if rows.is_empty() {
-        anyhow::bail!("no figures in the output of the accumulators bench:\n{raw}");
-    }
-    Ok(Measured::Measured(Figures { samples, rows, raw }))
+    divan::run(ctx, "roverhat-protocol", "accumulators").map(Measured::Measured)
 }
 
 /// The section's body.
@@ -133,7 +99,7 @@ pub fn render(fig: &Figures) -> String {
     s.push('\n');
     s.push_str(&md::commands(&[format!(
         "cargo bench -p roverhat-protocol --bench accumulators -- {}",
-        args(fig.samples).join(" ")
+        divan::args(fig.samples).join(" ")
     )]));
     for acc in ACCUMULATORS {
         s.push_str(&format!("### {acc}\n\n"));

@@ -213,3 +213,39 @@ accumulators               fastest       │ slowest       │ median        │
         assert_eq!(rows[0].median_rate, None);
     }
 }
+
+/// The figures of one divan bench run.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct Figures {
+    /// divan samples per benchmark.
+    pub samples: u32,
+    /// Every benchmark's medians.
+    pub rows: Vec<Row>,
+    /// divan's output.
+    pub raw: String,
+}
+
+/// The divan options of a run of `samples` samples.
+pub fn args(samples: u32) -> Vec<String> {
+    vec!["--sample-count".into(), samples.to_string()]
+}
+
+/// Runs `cargo bench -p PACKAGE --bench BENCH` with 200 samples (20 with
+/// `--quick`) and parses what divan prints.
+///
+/// # Errors
+/// The bench fails, takes over 45 minutes, or prints no figures.
+pub fn run(ctx: &super::Ctx, package: &str, bench: &str) -> anyhow::Result<Figures> {
+    let samples: u32 = if ctx.quick { 20 } else { 200 };
+    let raw = super::proc::output(
+        crate::util::cargo()
+            .args(["bench", "-q", "-p", package, "--bench", bench, "--"])
+            .args(args(samples)),
+        std::time::Duration::from_secs(45 * 60),
+    )?;
+    let rows = parse(&raw);
+    if rows.is_empty() {
+        anyhow::bail!("no figures in the output of the {bench} bench:\n{raw}");
+    }
+    Ok(Figures { samples, rows, raw })
+}

@@ -1,13 +1,10 @@
 //! Commands per second through the firmware core on the host (divan,
 //! `crates/firmware/benches/device.rs`).
 
-use super::divan::{self, Row};
+use super::divan;
 use super::md::{self, code, f, Table};
-use super::{proc, wire, Ctx, Measured};
-use crate::util;
+use super::{wire, Ctx, Measured};
 use anyhow::Result;
-use serde::{Deserialize, Serialize};
-use std::time::Duration;
 
 /// The section's heading.
 pub const TITLE: &str = "Firmware core on the host";
@@ -15,43 +12,12 @@ pub const TITLE: &str = "Firmware core on the host";
 /// The benchmarks, as the bench names them.
 pub const COMMANDS: [&str; 3] = ["set_motor1", "nop", "nop_with_telemetry"];
 
-/// The figures.
-#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
-pub struct Figures {
-    /// divan samples per benchmark.
-    pub samples: u32,
-    /// Every benchmark's medians.
-    pub rows: Vec<Row>,
-    /// divan's output.
-    pub raw: String,
-}
-
-fn args(samples: u32) -> Vec<String> {
-    vec!["--sample-count".into(), samples.to_string()]
-}
+/// The figures: one divan run.
+pub type Figures = divan::Figures;
 
 /// Runs the bench.
 pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
-    let samples = if ctx.quick { 20 } else { 200 };
-    let raw = proc::output(
-        util::cargo()
-            .args([
-                "bench",
-                "-q",
-                "-p",
-                "roverhat-firmware",
-                "--bench",
-                "device",
-                "--",
-            ])
-            .args(args(samples)),
-        Duration::from_secs(45 * 60),
-    )?;
-    let rows = divan::parse(&raw);
-    if rows.is_empty() {
-        anyhow::bail!("no figures in the output of the device bench:\n{raw}");
-    }
-    Ok(Measured::Measured(Figures { samples, rows, raw }))
+    divan::run(ctx, "roverhat-firmware", "device").map(Measured::Measured)
 }
 
 /// The section's body.
@@ -65,7 +31,7 @@ pub fn render(fig: &Figures) -> String {
     ));
     s.push_str(&md::commands(&[format!(
         "cargo bench -p roverhat-firmware --bench device -- {}",
-        args(fig.samples).join(" ")
+        divan::args(fig.samples).join(" ")
     )]));
     let limit = wire::rate();
     let mut t = Table::new(&[
