@@ -60,6 +60,13 @@ use clap::{Parser, Subcommand};
 
 #[cfg(feature = "ble")]
 pub mod ble;
+/// Subcommands on an MQTT broker: `bridge`, `fleet`, `sim --fleet`.
+pub mod cmd {
+    pub mod bridge;
+    pub mod fleet;
+    pub mod mqtt;
+    pub mod simfleet;
+}
 pub mod dashboard;
 pub mod demo;
 pub mod device;
@@ -341,6 +348,10 @@ pub enum TopCommand {
     Dashboard(dashboard::DashboardArgs),
     /// Drive from the keyboard (or a game controller), with a dead-man refresh
     Teleop(teleop::TeleopArgs),
+    /// Bridge the board to an MQTT broker as roverhat/ID/... until Ctrl-C
+    Bridge(cmd::bridge::BridgeArgs),
+    /// Every rover on an MQTT broker, live; `send NAME|all COMMAND`, `drive NAME L R`
+    Fleet(cmd::fleet::FleetArgs),
     /// Bluetooth LE tools
     #[cfg(feature = "ble")]
     #[command(subcommand)]
@@ -423,6 +434,8 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
         }
         TopCommand::Dashboard(args) => dashboard::run(args, link, json, con),
         TopCommand::Teleop(args) => teleop::run(args, link, json, con),
+        TopCommand::Bridge(args) => cmd::bridge::run(args, link, json, con),
+        TopCommand::Fleet(args) => cmd::fleet::run(args, link, json, con),
         #[cfg(feature = "ble")]
         TopCommand::Ble(cmd) => ble::run(cmd, json, con),
         TopCommand::Frame(cmd) => {

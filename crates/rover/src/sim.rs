@@ -76,6 +76,8 @@ pub struct SimPassthrough {
 struct SimCli {
     #[command(flatten)]
     sim: SimArgs,
+    #[command(flatten)]
+    fleet: crate::cmd::simfleet::FleetSimArgs,
 }
 
 /// Parses `rover sim`'s options: the link flags `--tcp` and `--baud`
@@ -83,7 +85,12 @@ struct SimCli {
 ///
 /// # Errors
 /// clap's error (help included) for the options.
+#[cfg(test)]
 fn sim_args(link: &LinkArgs, rest: &[OsString]) -> Result<SimArgs, clap::Error> {
+    sim_cli(link, rest).map(|c| c.sim)
+}
+
+fn sim_cli(link: &LinkArgs, rest: &[OsString]) -> Result<SimCli, clap::Error> {
     let mut argv: Vec<OsString> = vec![OsString::from("rover sim")];
     if let Some(tcp) = &link.tcp {
         argv.push("--tcp".into());
@@ -94,7 +101,7 @@ fn sim_args(link: &LinkArgs, rest: &[OsString]) -> Result<SimArgs, clap::Error> 
         argv.push(baud.to_string().into());
     }
     argv.extend(rest.iter().cloned());
-    SimCli::try_parse_from(argv).map(|c| c.sim)
+    SimCli::try_parse_from(argv)
 }
 
 /// `rover sim`: serves the twin until Ctrl-C.
@@ -105,8 +112,12 @@ pub fn serve(args: &SimPassthrough, link: &LinkArgs, con: &mut Console<'_>) -> E
              --port names a port to talk to",
         )));
     }
-    let sim = match sim_args(link, &args.args) {
-        Ok(s) => s,
+    let sim = match sim_cli(link, &args.args) {
+        Ok(SimCli {
+            sim,
+            fleet: fleet @ crate::cmd::simfleet::FleetSimArgs { fleet: Some(n), .. },
+        }) => return crate::cmd::simfleet::run(&sim, &fleet, n, con),
+        Ok(s) => s.sim,
         Err(e) => {
             let text = e.render().to_string();
             return if e.use_stderr() {
