@@ -34,7 +34,10 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use roverhat::{Error, LinkStats, Reading, Rover, Switch, Throttle, TimedThrottle, Timeout};
-use rumqttc::{Client, Connection, Event, LastWill, MqttOptions, Outgoing, Packet, QoS};
+use rumqttc::v5::mqttbytes::v5::{Filter, LastWill, Packet, PubAckReason, SubscribeReasonCode};
+use rumqttc::v5::mqttbytes::QoS;
+use rumqttc::v5::{Client, Connection, Event, MqttOptions};
+use rumqttc::Outgoing;
 use serde_json::{json, Value};
 
 use super::mqtt::{self, BrokerArgs, ROOT};
@@ -261,7 +264,12 @@ pub fn usage_reply(id: &Value, error: &str) -> Value {
 
 /// The reply to `command` once the board answered (or the link failed).
 #[must_use]
-pub fn reply_json(id: &Value, command: &str, req: &vocab::Request, r: &Result<roverhat::Reply, Error>) -> Value {
+pub fn reply_json(
+    id: &Value,
+    command: &str,
+    req: &vocab::Request,
+    r: &Result<roverhat::Reply, Error>,
+) -> Value {
     let cid = req.command_id();
     match r {
         Ok(reply) => json!({
@@ -440,7 +448,9 @@ pub struct Running {
 
 impl std::fmt::Debug for Running {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Running").field("id", &self.id).finish_non_exhaustive()
+        f.debug_struct("Running")
+            .field("id", &self.id)
+            .finish_non_exhaustive()
     }
 }
 
@@ -455,6 +465,7 @@ pub fn spawn(rover: Rover, link: String, settings: Settings) -> Running {
         will,
         QoS::AtLeastOnce,
         true,
+        None,
     ));
     let (client, connection) = Client::new(options, 256);
     let (note_tx, notes) = mpsc::channel();
@@ -580,8 +591,8 @@ fn mqtt_loop(
                 shared.connected.store(true, Ordering::SeqCst);
                 attempt = 0;
                 let subs = [
-                    rumqttc::SubscribeFilter::new(topics.command.clone(), QoS::AtLeastOnce),
-                    rumqttc::SubscribeFilter::new(topics.drive.clone(), QoS::AtMostOnce),
+                    Filter::new(topics.command.clone(), QoS::AtLeastOnce),
+                    Filter::new(topics.drive.clone(), QoS::AtMostOnce),
                 ];
                 let _ = client.try_subscribe_many(subs);
                 let _ = client.try_publish(
@@ -601,7 +612,7 @@ fn mqtt_loop(
                 if ack
                     .return_codes
                     .iter()
-                    .any(|c| matches!(c, rumqttc::SubscribeReasonCode::Failure))
+                    .any(|c| !matches!(c, SubscribeReasonCode::Success(_)))
                 {
                     shared.fail(format!(
                         "the broker refused the subscription to {} and {}: its ACL must let \
@@ -612,13 +623,24 @@ fn mqtt_loop(
                     let _ = client.try_disconnect();
                 }
             }
+            Ok(Event::Incoming(Packet::PubAck(ack)))
+                if ack.reason == PubAckReason::NotAuthorized =>
+            {
+                shared.fail(format!(
+                    "the broker's ACL refused a message to {ROOT}/{id}/status or reply: it must let \
+                     this user write {ROOT}/{id}/status, telemetry and reply, and read command and \
+                     drive; see docs/fleet.md",
+                    id = topics.status.split('/').nth(1).unwrap_or_default()
+                ));
+                let _ = client.try_disconnect();
+            }
             Ok(Event::Incoming(Packet::Publish(p))) => {
-                let item = if p.topic == topics.drive {
+                let item = if p.topic == topics.drive.as_bytes() {
                     Work::Drive {
                         payload: p.payload.to_vec(),
                         epoch: shared.epoch.load(Ordering::SeqCst),
                     }
-                } else if p.topic == topics.command {
+                } else if p.topic == topics.command.as_bytes() {
                     Work::Command(p.payload.to_vec())
                 } else {
                     continue;
@@ -627,7 +649,7 @@ fn mqtt_loop(
                     break;
                 }
             }
-            Ok(Event::Incoming(Packet::Disconnect)) => {
+            Ok(Event::Incoming(Packet::Disconnect(_))) => {
                 shared.connected.store(false, Ordering::SeqCst);
             }
             Ok(Event::Outgoing(Outgoing::Disconnect)) => break,
@@ -756,7 +778,12 @@ fn rover_loop(
                     counters.telemetry += 1;
                     let v = telemetry_json(seq, mqtt::now_ms(), &reading, rover.stats(), &counters);
                     if client
-                        .try_publish(topics.telemetry.clone(), QoS::AtMostOnce, false, v.to_string())
+                        .try_publish(
+                            topics.telemetry.clone(),
+                            QoS::AtMostOnce,
+                            false,
+                            v.to_string(),
+                        )
                         .is_err()
                     {
                         counters.telemetry_dropped += 1;
@@ -803,7 +830,10 @@ pub fn run(args: &BridgeArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
             json!({"event": "bridge", "id": args.id, "link": name, "broker": url})
         )
     } else {
-        format!("bridging {name} to {url} as {ROOT}/{}/ (Ctrl-C stops)\n", args.id)
+        format!(
+            "bridging {name} to {url} as {ROOT}/{}/ (Ctrl-C stops)\n",
+            args.id
+        )
     };
     con.print(&banner);
     while !interrupt::requested() && running.failed().is_none() {
@@ -927,10 +957,16 @@ mod tests {
         assert_eq!(v["response"], "SUCCESS");
         assert_eq!(v["command_id"], 5);
         let u = usage_reply(&json!("x2"), "bad");
-        assert_eq!((u["id"].as_str(), u["kind"].as_str()), (Some("x2"), Some("usage")));
+        assert_eq!(
+            (u["id"].as_str(), u["kind"].as_str()),
+            (Some("x2"), Some("usage"))
+        );
         let off = status_offline("r1", "lost");
         assert_eq!(off["status"], "offline");
         let on = status_online("r1", "twin", 10.0, 5.0);
-        assert_eq!((on["status"].as_str(), on["link"].as_str()), (Some("online"), Some("twin")));
+        assert_eq!(
+            (on["status"].as_str(), on["link"].as_str()),
+            (Some("online"), Some("twin"))
+        );
     }
 }

@@ -21,7 +21,9 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use clap::{Args, Subcommand};
-use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+use rumqttc::v5::mqttbytes::v5::{Filter, Packet, PubAckReason, SubscribeReasonCode};
+use rumqttc::v5::mqttbytes::QoS;
+use rumqttc::v5::{Client, Event, MqttOptions};
 use serde_json::{json, Value};
 
 use super::bridge::{check_id, Topics};
@@ -203,7 +205,10 @@ impl FleetState {
             "NAME", "STATUS", "AGE(s)", "HZ", "CMDS", "TIMEOUTS", "RETRY", "P50(ms)", "LINK"
         );
         for row in self.rows(now) {
-            let num = |v: &Value| v.as_u64().map_or_else(|| String::from("-"), |n| n.to_string());
+            let num = |v: &Value| {
+                v.as_u64()
+                    .map_or_else(|| String::from("-"), |n| n.to_string())
+            };
             let age = row["telemetry_age_s"]
                 .as_f64()
                 .map_or_else(|| String::from("-"), |a| format!("{a:.1}"));
@@ -264,6 +269,8 @@ pub enum Heard {
     Fatal(String),
     /// The broker cannot be reached (retrying).
     Retrying(String),
+    /// The broker's ACL refused a message this client published.
+    Refused,
 }
 
 /// An MQTT client subscribed to some topics, its events on a channel.
@@ -300,7 +307,7 @@ impl Listener {
                             attempt = 0;
                             let filters = topics
                                 .iter()
-                                .map(|t| rumqttc::SubscribeFilter::new(t.clone(), QoS::AtLeastOnce));
+                                .map(|t| Filter::new(t.clone(), QoS::AtLeastOnce));
                             let _ = sub.try_subscribe_many(filters);
                             Ok(())
                         }
@@ -308,7 +315,7 @@ impl Listener {
                             if ack
                                 .return_codes
                                 .iter()
-                                .any(|c| matches!(c, rumqttc::SubscribeReasonCode::Failure))
+                                .any(|c| !matches!(c, SubscribeReasonCode::Success(_)))
                             {
                                 let _ = tx.send(Heard::Fatal(format!(
                                     "the broker refused the subscription to {}: its ACL must let this user read them (see docs/fleet.md)",
@@ -318,8 +325,13 @@ impl Listener {
                             }
                             tx.send(Heard::Ready)
                         }
+                        Ok(Event::Incoming(Packet::PubAck(ack)))
+                            if ack.reason == PubAckReason::NotAuthorized =>
+                        {
+                            tx.send(Heard::Refused)
+                        }
                         Ok(Event::Incoming(Packet::Publish(p))) => tx.send(Heard::Message {
-                            topic: p.topic.clone(),
+                            topic: String::from_utf8_lossy(&p.topic).into_owned(),
                             payload: p.payload.to_vec(),
                         }),
                         Ok(Event::Outgoing(rumqttc::Outgoing::Disconnect)) => break,
@@ -365,11 +377,16 @@ impl Listener {
                 Ok(Heard::Message { topic, payload }) => on_message(topic, payload),
                 Ok(Heard::Fatal(m)) => return Err(m),
                 Ok(Heard::Retrying(m)) => last = m,
+                Ok(Heard::Refused) => {}
                 Err(_) => {
                     return Err(format!(
                         "no answer from the broker within {:.0} s{}",
                         timeout.as_secs_f64(),
-                        if last.is_empty() { String::new() } else { format!(" ({last})") }
+                        if last.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" ({last})")
+                        }
                     ))
                 }
             }
@@ -456,16 +473,16 @@ fn view(args: &FleetArgs, json: bool, con: &mut Console<'_>) -> Exit {
         if interrupt::requested() || args.duration.is_some_and(|d| t0.elapsed() >= d) {
             break;
         }
-        match listener
-            .heard
-            .recv_timeout(next.saturating_duration_since(Instant::now()).min(Duration::from_millis(100)))
-        {
+        match listener.heard.recv_timeout(
+            next.saturating_duration_since(Instant::now())
+                .min(Duration::from_millis(100)),
+        ) {
             Ok(Heard::Message { topic, payload }) => {
                 state.update(&topic, &payload, Instant::now());
             }
             Ok(Heard::Fatal(m)) => return con.fail(&Failure::Usage(m)),
             Ok(Heard::Retrying(m)) => con.note(&format!("{m}; retrying\n")),
-            Ok(Heard::Ready) | Err(RecvTimeoutError::Timeout) => {}
+            Ok(Heard::Ready | Heard::Refused) | Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
     }
@@ -502,7 +519,9 @@ pub fn reply_text(name: &str, reply: &Value) -> String {
     } else {
         format!(
             "{name}: error: {}\n",
-            reply["error"].as_str().unwrap_or("the bridge gave no reason")
+            reply["error"]
+                .as_str()
+                .unwrap_or("the bridge gave no reason")
         )
     }
 }
@@ -555,18 +574,19 @@ fn send(
     };
     let mut state = FleetState::default();
     let mut replies: BTreeMap<String, Value> = BTreeMap::new();
-    let take = |state: &mut FleetState, replies: &mut BTreeMap<String, Value>, t: &str, p: &[u8]| {
-        if let Some((n, "reply")) = split_topic(t) {
-            if let Ok(v) = serde_json::from_slice::<Value>(p) {
-                if let Some(id) = v["id"].as_str() {
-                    replies.insert(id.to_owned(), v);
+    let take =
+        |state: &mut FleetState, replies: &mut BTreeMap<String, Value>, t: &str, p: &[u8]| {
+            if let Some((n, "reply")) = split_topic(t) {
+                if let Ok(v) = serde_json::from_slice::<Value>(p) {
+                    if let Some(id) = v["id"].as_str() {
+                        replies.insert(id.to_owned(), v);
+                    }
                 }
+                let _ = n;
+            } else {
+                state.update(t, p, Instant::now());
             }
-            let _ = n;
-        } else {
-            state.update(t, p, Instant::now());
-        }
-    };
+        };
     if let Err(m) = listener.ready(CONNECT_WAIT, |t, p| take(&mut state, &mut replies, &t, &p)) {
         return con.fail(&Failure::Sdk(roverhat::Error::from_io(
             &args.broker.mqtt,
@@ -599,10 +619,17 @@ fn send(
         let msg = json!({"command": command, "id": id});
         if listener
             .client
-            .try_publish(Topics::new(target).command, QoS::AtLeastOnce, false, msg.to_string())
+            .try_publish(
+                Topics::new(target).command,
+                QoS::AtLeastOnce,
+                false,
+                msg.to_string(),
+            )
             .is_err()
         {
-            con.note(&format!("error: {target}: the MQTT client's queue is full\n"));
+            con.note(&format!(
+                "error: {target}: the MQTT client's queue is full\n"
+            ));
             continue;
         }
         pending.insert(id, target.clone());
@@ -627,10 +654,23 @@ fn send(
                 exit = worse(exit, reply_exit(reply));
             }
         }
-        if let Ok(Heard::Message { topic, payload }) =
-            listener.heard.recv_timeout(Duration::from_millis(20))
-        {
-            take(&mut state, &mut replies, &topic, &payload);
+        match listener.heard.recv_timeout(Duration::from_millis(20)) {
+            Ok(Heard::Message { topic, payload }) => {
+                take(&mut state, &mut replies, &topic, &payload);
+            }
+            Ok(Heard::Refused) => {
+                con.note(&format!(
+                    "error: the broker's ACL refused the command to {}: this user may not \
+                     write it (see docs/fleet.md)\n",
+                    if all {
+                        format!("{ROOT}/+/command")
+                    } else {
+                        Topics::new(name).command
+                    }
+                ));
+                return Exit::Transport;
+            }
+            _ => {}
         }
     }
     for target in pending.values() {
@@ -735,7 +775,11 @@ mod tests {
                 t0 + Duration::from_millis(100 * i),
             );
         }
-        s.update("roverhat/r2/status", br#"{"status":"offline","reason":"lost"}"#, t0);
+        s.update(
+            "roverhat/r2/status",
+            br#"{"status":"offline","reason":"lost"}"#,
+            t0,
+        );
         assert_eq!(s.online(), ["r1"]);
         let now = t0 + Duration::from_millis(1500);
         let rows = s.rows(now);
@@ -755,11 +799,23 @@ mod tests {
     #[test]
     fn replies_map_to_exits() {
         assert_eq!(reply_exit(&json!({"ok": true})), Exit::Success);
-        assert_eq!(reply_exit(&json!({"ok": false, "kind": "device"})), Exit::Invalid);
-        assert_eq!(reply_exit(&json!({"ok": false, "kind": "usage"})), Exit::Usage);
+        assert_eq!(
+            reply_exit(&json!({"ok": false, "kind": "device"})),
+            Exit::Invalid
+        );
+        assert_eq!(
+            reply_exit(&json!({"ok": false, "kind": "usage"})),
+            Exit::Usage
+        );
         assert_eq!(reply_exit(&json!({"ok": false})), Exit::Transport);
-        let t = reply_text("r1", &json!({"ok": true, "command_id": 7, "latency_ms": 0.25}));
-        assert!(t.starts_with("r1: 0x0007") && t.contains("SUCCESS in 0.25 ms"), "{t}");
+        let t = reply_text(
+            "r1",
+            &json!({"ok": true, "command_id": 7, "latency_ms": 0.25}),
+        );
+        assert!(
+            t.starts_with("r1: 0x0007") && t.contains("SUCCESS in 0.25 ms"),
+            "{t}"
+        );
         assert_eq!(worse(Exit::Invalid, Exit::Success), Exit::Invalid);
     }
 }

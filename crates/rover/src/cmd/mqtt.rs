@@ -20,7 +20,8 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use clap::Args;
-use rumqttc::{ConnectReturnCode, ConnectionError, MqttOptions};
+use rumqttc::v5::mqttbytes::v5::ConnectReturnCode;
+use rumqttc::v5::{ConnectionError, MqttOptions};
 
 use crate::Failure;
 
@@ -167,8 +168,8 @@ impl BrokerArgs {
         let url = self.url()?;
         let mut o = MqttOptions::new(client_id, url.host.clone(), url.port);
         o.set_keep_alive(KEEPALIVE);
-        o.set_clean_session(true);
-        o.set_max_packet_size(64 * 1024, 64 * 1024);
+        o.set_clean_start(true);
+        o.set_max_packet_size(Some(64 * 1024));
         if let Some(user) = &self.username {
             let password = match &self.password_file {
                 Some(p) => read_password(p)?,
@@ -234,7 +235,7 @@ pub fn fatal_error(e: &ConnectionError) -> Option<String> {
                 "the broker refused the login: not authorized \
                  (the broker wants --username and --password-file, or this user may not connect)",
             ),
-            ConnectReturnCode::BadClientId => {
+            ConnectReturnCode::BadClientId | ConnectReturnCode::ClientIdentifierNotValid => {
                 String::from("the broker refused the client id (try another --id)")
             }
             other => format!("the broker refused the connection: {other:?}"),

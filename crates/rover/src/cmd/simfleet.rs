@@ -37,7 +37,12 @@ pub struct FleetSimArgs {
     pub username: Option<String>,
 
     /// File holding the broker password (its first line)
-    #[arg(long, value_name = "PATH", requires = "username", help_heading = "Fleet")]
+    #[arg(
+        long,
+        value_name = "PATH",
+        requires = "username",
+        help_heading = "Fleet"
+    )]
     pub password_file: Option<std::path::PathBuf>,
 
     /// PEM file of the CA that signed the broker's certificate (mqtts://)
@@ -45,7 +50,12 @@ pub struct FleetSimArgs {
     pub ca_file: Option<std::path::PathBuf>,
 
     /// Names of the twins: PREFIX1 ... PREFIXN
-    #[arg(long, value_name = "PREFIX", default_value = "twin-", help_heading = "Fleet")]
+    #[arg(
+        long,
+        value_name = "PREFIX",
+        default_value = "twin-",
+        help_heading = "Fleet"
+    )]
     pub prefix: String,
 
     /// Telemetry readings a second, each twin

@@ -16,6 +16,7 @@ mod common;
 mod cli;
 mod device;
 mod drive;
+mod fleet;
+mod qemu;
 mod session;
 mod sim;
-mod qemu;
