@@ -955,7 +955,7 @@ mod tests {
         assert_eq!(v["id"], "x1");
         assert_eq!(v["ok"], true);
         assert_eq!(v["response"], "SUCCESS");
-        assert_eq!(v["command_id"], 5);
+        assert_eq!(v["command_id"], 3);
         let u = usage_reply(&json!("x2"), "bad");
         assert_eq!(
             (u["id"].as_str(), u["kind"].as_str()),

@@ -86,6 +86,12 @@ pub enum FleetAction {
     },
 }
 
+/// The field `key` of `v`, `null` when absent.
+#[must_use]
+pub fn field<'a>(v: &'a Value, key: &str) -> &'a Value {
+    v.get(key).unwrap_or(&Value::Null)
+}
+
 /// The rover name and leaf of a topic `roverhat/NAME/LEAF`.
 #[must_use]
 pub fn split_topic(topic: &str) -> Option<(&str, &str)> {
@@ -132,11 +138,11 @@ impl FleetState {
         match leaf {
             "status" => {
                 let e = self.rovers.entry(name.to_owned()).or_default();
-                e.status = v["status"].as_str().unwrap_or("?").to_owned();
-                if let Some(l) = v["link"].as_str() {
+                e.status = field(&v, "status").as_str().unwrap_or("?").to_owned();
+                if let Some(l) = field(&v, "link").as_str() {
                     e.link = l.to_owned();
                 }
-                e.reason = v["reason"].as_str().unwrap_or("").to_owned();
+                e.reason = field(&v, "reason").as_str().unwrap_or("").to_owned();
             }
             "telemetry" => {
                 let e = self.rovers.entry(name.to_owned()).or_default();
@@ -186,12 +192,12 @@ impl FleetState {
                     "link": e.link,
                     "telemetry_age_s": age,
                     "telemetry_hz": rate(&e.arrivals, now),
-                    "seq": t["seq"],
-                    "accel_mps2": t["accel_mps2"],
-                    "tof_m": t["tof_m"],
-                    "currents_a": t["currents_a"],
-                    "link_stats": t["link"],
-                    "bridge": t["bridge"],
+                    "seq": field(t, "seq"),
+                    "accel_mps2": field(t, "accel_mps2"),
+                    "tof_m": field(t, "tof_m"),
+                    "currents_a": field(t, "currents_a"),
+                    "link_stats": field(t, "link"),
+                    "bridge": field(t, "bridge"),
                 })
             })
             .collect()
@@ -209,31 +215,31 @@ impl FleetState {
                 v.as_u64()
                     .map_or_else(|| String::from("-"), |n| n.to_string())
             };
-            let age = row["telemetry_age_s"]
+            let age = field(&row, "telemetry_age_s")
                 .as_f64()
                 .map_or_else(|| String::from("-"), |a| format!("{a:.1}"));
-            let hz = row["telemetry_hz"]
+            let hz = field(&row, "telemetry_hz")
                 .as_f64()
                 .map_or_else(|| String::from("-"), |h| format!("{h:.1}"));
-            let l = &row["link_stats"];
-            let p50 = l["latency_p50_ms"]
+            let l = field(&row, "link_stats");
+            let p50 = field(l, "latency_p50_ms")
                 .as_f64()
                 .map_or_else(|| String::from("-"), |p| format!("{p:.2}"));
-            let mut status = row["status"].as_str().unwrap_or("?").to_owned();
-            if let Some(r) = row["reason"].as_str().filter(|r| !r.is_empty()) {
+            let mut status = field(&row, "status").as_str().unwrap_or("?").to_owned();
+            if let Some(r) = field(&row, "reason").as_str().filter(|r| !r.is_empty()) {
                 status = format!("{status}:{r}");
             }
             s.push_str(&format!(
                 "{:<16} {:<8} {:>7} {:>6} {:>8} {:>8} {:>6} {:>9}  {}\n",
-                row["id"].as_str().unwrap_or(""),
+                field(&row, "id").as_str().unwrap_or(""),
                 status,
                 age,
                 hz,
-                num(&l["commands"]),
-                num(&l["timeouts"]),
-                num(&l["retries"]),
+                num(field(l, "commands")),
+                num(field(l, "timeouts")),
+                num(field(l, "retries")),
                 p50,
-                row["link"].as_str().unwrap_or(""),
+                field(&row, "link").as_str().unwrap_or(""),
             ));
         }
         if self.rovers.is_empty() {
@@ -243,14 +249,16 @@ impl FleetState {
     }
 }
 
-fn rate(arrivals: &VecDeque<Instant>, now: Instant) -> Option<f64> {
-    let first = arrivals.front()?;
-    let span = now.saturating_duration_since(*first).as_secs_f64();
+/// Messages a second over the arrivals of the last window (the age
+/// column tells a rover that went quiet).
+fn rate(arrivals: &VecDeque<Instant>, _now: Instant) -> Option<f64> {
+    let (first, last) = (arrivals.front()?, arrivals.back()?);
+    let span = last.saturating_duration_since(*first).as_secs_f64();
     if arrivals.len() < 2 || span <= 0.0 {
         return None;
     }
     #[allow(clippy::cast_precision_loss)]
-    Some((arrivals.len() - 1) as f64 / span.max(1.0).min(RATE_WINDOW.as_secs_f64()))
+    Some((arrivals.len() - 1) as f64 / span)
 }
 
 /// What the listener's thread reports.
@@ -493,10 +501,10 @@ fn view(args: &FleetArgs, json: bool, con: &mut Console<'_>) -> Exit {
 /// The exit status a reply stands for.
 #[must_use]
 pub fn reply_exit(reply: &Value) -> Exit {
-    if reply["ok"] == true {
+    if field(reply, "ok") == true {
         return Exit::Success;
     }
-    match reply["kind"].as_str() {
+    match field(reply, "kind").as_str() {
         Some("device") => Exit::Invalid,
         Some("usage") => Exit::Usage,
         _ => Exit::Transport,
@@ -506,20 +514,20 @@ pub fn reply_exit(reply: &Value) -> Exit {
 /// A reply as a line of text.
 #[must_use]
 pub fn reply_text(name: &str, reply: &Value) -> String {
-    if reply["ok"] == true {
-        let id = reply["command_id"]
+    if field(reply, "ok") == true {
+        let id = field(reply, "command_id")
             .as_u64()
             .and_then(|n| u16::try_from(n).ok())
             .map(roverhat::CommandId::from);
         let what = id.map_or_else(|| String::from("command"), |i| i.to_string());
         format!(
             "{name}: {what}: SUCCESS in {:.2} ms\n",
-            reply["latency_ms"].as_f64().unwrap_or(0.0)
+            field(reply, "latency_ms").as_f64().unwrap_or(0.0)
         )
     } else {
         format!(
             "{name}: error: {}\n",
-            reply["error"]
+            field(reply, "error")
                 .as_str()
                 .unwrap_or("the bridge gave no reason")
         )
@@ -578,7 +586,7 @@ fn send(
         |state: &mut FleetState, replies: &mut BTreeMap<String, Value>, t: &str, p: &[u8]| {
             if let Some((n, "reply")) = split_topic(t) {
                 if let Ok(v) = serde_json::from_slice::<Value>(p) {
-                    if let Some(id) = v["id"].as_str() {
+                    if let Some(id) = field(&v, "id").as_str() {
                         replies.insert(id.to_owned(), v);
                     }
                 }
@@ -645,7 +653,9 @@ fn send(
         for id in done {
             if let (Some(target), Some(reply)) = (pending.remove(&id), replies.get(&id)) {
                 let mut out = reply.clone();
-                out["rover"] = json!(target);
+                if let Some(o) = out.as_object_mut() {
+                    o.insert(String::from("rover"), json!(target));
+                }
                 con.print(&if json {
                     format!("{out}\n")
                 } else {

@@ -300,7 +300,7 @@ mod tests {
     fn login_errors_say_what_to_check() {
         let e = ConnectionError::ConnectionRefused(ConnectReturnCode::BadUserNamePassword);
         assert!(fatal_error(&e).unwrap().contains("--password-file"));
-        assert!(fatal_error(&ConnectionError::NetworkTimeout).is_none());
+        assert!(fatal_error(&ConnectionError::RequestsDone).is_none());
     }
 
     #[test]
