@@ -9,6 +9,7 @@
 
 mod campaigns;
 mod ci;
+mod fleet;
 mod footprint;
 mod fuzz;
 mod qemu;
@@ -44,6 +45,9 @@ enum Task {
     /// The end-to-end suite (crates/rover/tests/qemu.rs) against the
     /// emulated board.
     QemuTest(qemu::TestArgs),
+    /// Twins through one local mosquitto: loss, latency, CPU per rover;
+    /// writes target/bench/fleet.json.
+    BenchFleet(fleet::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -57,5 +61,6 @@ fn main() -> anyhow::Result<()> {
         Task::Tidy => tidy::run(),
         Task::Qemu(args) => qemu::run(&args),
         Task::QemuTest(args) => qemu::test(&args),
+        Task::BenchFleet(args) => fleet::run(&args),
     }
 }
