@@ -848,13 +848,10 @@ pub fn run(args: &BridgeArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
     match running.stop() {
         None => Exit::Success,
         Some(msg) => {
-            let link_failed = msg.starts_with("the link to the board");
+            // A refused login, subscription or message, TLS, or the board's
+            // link: all failures of a link (exit 3).
             con.note(&format!("error: {msg}\n"));
-            if link_failed || msg.contains("refused") {
-                Exit::Transport
-            } else {
-                Exit::Usage
-            }
+            Exit::Transport
         }
     }
 }
