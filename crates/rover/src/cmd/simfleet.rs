@@ -6,7 +6,7 @@
 //!
 //! Twin `i` is seeded with `--seed` plus `i`, so every twin's noise
 //! differs; all share `--arena`, `--start`, `--battery` and a `--speed`
-//! factor.
+//! factor. Each keeps its settings memory in memory only.
 
 use std::thread;
 use std::time::Duration;
@@ -81,6 +81,11 @@ pub fn run(sim: &SimArgs, fleet: &FleetSimArgs, n: u32, con: &mut Console<'_>) -
     }
     if sim.trace.is_some() || sim.gamepad || sim.peripheral || sim.fault.is_some() {
         return con.fail(&refuse("--trace, --gamepad, --peripheral and --fault"));
+    }
+    if sim.nvm.is_some() {
+        return con.fail(&refuse(
+            "--nvm (each twin of a fleet keeps its settings in memory)",
+        ));
     }
     let speed = match sim.speed {
         Speed::Factor(f) => f,
