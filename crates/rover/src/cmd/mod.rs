@@ -7,12 +7,16 @@
 
 #[cfg(feature = "ble")]
 pub mod ble;
+pub mod bridge;
 pub mod dashboard;
 pub mod demo;
 pub mod device;
+pub mod fleet;
 pub mod frame;
+pub mod mqtt;
 pub mod ping;
 pub mod ports;
 pub mod sim;
+pub mod simfleet;
 pub mod teleop;
 pub mod watch;

@@ -15,6 +15,7 @@ mod common;
 mod cli;
 mod device;
 mod drive;
+mod fleet;
 mod qemu;
 mod session;
 mod sim;
