@@ -83,9 +83,9 @@ use roverhat_protocol::frame::{CommandFrame, SensorBlock};
 use roverhat_protocol::{CommandId, ResponseCode};
 
 use crate::ble::{BleLink, Characteristic};
+use crate::pairer::Pairer;
 use crate::reading::{Reading, Source};
 use crate::stats::LinkStats;
-use crate::telemetry::Pairer;
 use crate::transport::{SerialTransport, TcpTransport, Transport};
 use crate::Error;
 

@@ -69,6 +69,7 @@ pub mod ble;
 pub mod client;
 pub mod deadman;
 mod error;
+mod pairer;
 pub mod reading;
 #[cfg(feature = "sim")]
 pub mod sim;
