@@ -69,7 +69,7 @@ pub struct LinkArgs {
     #[arg(long, global = true, help_heading = "Link")]
     pub sim: bool,
 
-    /// How long each attempt waits for the board's answer (e.g. 50ms, 0.2s) [default: 50ms]
+    /// How long each attempt waits for the board's answer (e.g. 50ms, 0.2s) [default: 50ms over --port; over --tcp it follows the measured round trip]
     #[arg(
         long,
         global = true,

@@ -9,9 +9,12 @@
 //! 2. sends the command (a 27-byte frame, or over BLE a mailbox write and a
 //!    command write);
 //! 3. reads until a response with the **same command id** arrives or the
-//!    attempt's timeout ([`Config::timeout`], 50 ms by default: about nine
-//!    times the 5.73 ms a command and its response occupy a 115200-baud
-//!    wire, D23) runs out. Frames with a bad checksum are dropped (D3);
+//!    attempt's timeout runs out: over a serial port [`Config::timeout`],
+//!    50 ms by default (about nine times the 5.73 ms a command and its
+//!    response occupy a 115200-baud wire, D23); over a link that asks for
+//!    it (TCP, [`Transport::adaptive_timeout`]) a timeout that follows the
+//!    measured round trip ([`crate::rto`]), unless [`Config::timeout`] was
+//!    set explicitly. Frames with a bad checksum are dropped (D3);
 //!    valid responses to another id are stale and skipped.
 //!
 //! # Retries
@@ -84,6 +87,7 @@ use roverhat_protocol::{CommandId, ResponseCode};
 
 use crate::ble::{BleLink, Characteristic};
 use crate::reading::{Reading, Source};
+use crate::rto::RtoEstimator;
 use crate::stats::LinkStats;
 use crate::telemetry::Pairer;
 use crate::transport::{SerialTransport, TcpTransport, Transport};
@@ -102,8 +106,14 @@ use crate::Error;
 /// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Config {
-    /// How long one attempt waits for its response (default 50 ms).
+    /// How long one attempt waits for its response (default 50 ms), over
+    /// links with a fixed timeout, and over every link once `adaptive` is
+    /// off.
     pub timeout: Duration,
+    /// Over links that ask for it (TCP), time attempts from the measured
+    /// round trip instead of `timeout` (default `true`; the `timeout`
+    /// setter turns it off, so an explicit timeout always holds).
+    pub adaptive: bool,
     /// Attempts for commands that are safe to repeat (default 3; others
     /// get one).
     pub attempts: u32,
@@ -128,6 +138,7 @@ impl Default for Config {
     fn default() -> Self {
         Config {
             timeout: Duration::from_millis(50),
+            adaptive: true,
             attempts: 3,
             busy_wait: Duration::from_millis(1200),
             busy_poll: Duration::from_millis(25),
@@ -151,9 +162,17 @@ macro_rules! setter {
 }
 
 impl Config {
+    /// Sets [`Config::timeout`] and turns [`Config::adaptive`] off: the
+    /// timeout given holds over every link.
+    #[must_use]
+    pub fn timeout(mut self, value: Duration) -> Self {
+        self.timeout = value;
+        self.adaptive = false;
+        self
+    }
     setter!(
-        /// Sets [`Config::timeout`].
-        timeout: Duration
+        /// Sets [`Config::adaptive`].
+        adaptive: bool
     );
     setter!(
         /// Sets [`Config::attempts`] (0 counts as 1).
@@ -436,6 +455,8 @@ pub struct Rover {
     stats: LinkStats,
     reset: Option<PendingReset>,
     telemetry_wanted: bool,
+    /// The round-trip estimate, over links that ask for adaptive timeouts.
+    rto: Option<RtoEstimator>,
 }
 
 impl std::fmt::Debug for Rover {
@@ -452,12 +473,15 @@ impl Rover {
     /// A client over a UART byte stream.
     #[must_use]
     pub fn new(transport: impl Transport + 'static) -> Rover {
-        Rover::from_backend(Backend::Stream(StreamLink {
+        let rto = transport.adaptive_timeout().map(RtoEstimator::new);
+        let mut rover = Rover::from_backend(Backend::Stream(StreamLink {
             transport: Box::new(transport),
             acc: ResponseAccumulator::new(),
             seen: accumulator::Stats::default(),
             buf: vec![0; 512],
-        }))
+        }));
+        rover.rto = rto;
+        rover
     }
 
     /// A client over a BLE link to a board in the Peripheral role.
@@ -477,6 +501,7 @@ impl Rover {
             stats: LinkStats::default(),
             reset: None,
             telemetry_wanted: false,
+            rto: None,
         }
     }
 
@@ -512,6 +537,24 @@ impl Rover {
     /// Changes the settings.
     pub fn set_config(&mut self, config: Config) {
         self.config = config;
+    }
+
+    /// How long the next attempt will wait for its answer: the adaptive
+    /// timeout when the link asks for one and [`Config::adaptive`] is on,
+    /// else [`Config::timeout`].
+    #[must_use]
+    pub fn attempt_timeout(&self) -> Duration {
+        match &self.rto {
+            Some(rto) if self.config.adaptive => rto.timeout(),
+            _ => self.config.timeout,
+        }
+    }
+
+    /// The round-trip estimate behind adaptive timeouts (`None` over links
+    /// with a fixed timeout).
+    #[must_use]
+    pub fn rto(&self) -> Option<&RtoEstimator> {
+        self.rto.as_ref()
     }
 
     /// The link statistics so far.
@@ -704,6 +747,8 @@ impl Rover {
         };
         let mut busy_since: Option<Instant> = None;
         let mut attempts = 0u32;
+        // Karn's rule: no round trip is measured right after a timeout.
+        let mut after_timeout = false;
         loop {
             self.settle_reset()?;
             let mut tries = 0u32;
@@ -714,29 +759,35 @@ impl Rover {
                     self.stats.retries += 1;
                 }
                 self.stats.commands_sent += 1;
+                let timeout = self.attempt_timeout();
                 let sent = Instant::now();
-                let got = self.backend.attempt(
-                    id,
-                    &mailbox,
-                    sent + self.config.timeout,
-                    &mut self.stats,
-                )?;
+                let got = self
+                    .backend
+                    .attempt(id, &mailbox, sent + timeout, &mut self.stats)?;
                 match got {
                     Some(answer) => break (answer, sent),
                     None => {
                         self.stats.timeouts += 1;
+                        after_timeout = true;
+                        if let Some(rto) = &mut self.rto {
+                            rto.on_timeout();
+                        }
                         if tries >= max_tries {
                             return Err(Error::NoResponse {
                                 command: id,
                                 link: self.backend.describe(),
                                 attempts,
-                                timeout: self.config.timeout,
+                                timeout,
                             });
                         }
                     }
                 }
             };
             let latency = answer.at.saturating_duration_since(sent);
+            if let Some(rto) = self.rto.as_mut().filter(|_| !after_timeout) {
+                rto.on_round_trip(latency);
+            }
+            after_timeout = false;
             self.stats.responses += 1;
             self.stats.latency.record(latency);
             if answer.code == ResponseCode::Busy {
@@ -828,7 +879,7 @@ impl Rover {
             let got = self.backend.attempt(
                 CommandId::Nop,
                 &mailbox,
-                sent + self.config.timeout,
+                sent + self.attempt_timeout(),
                 &mut self.stats,
             )?;
             if let Some(a) = got {

@@ -83,6 +83,7 @@ pub mod client;
 pub mod deadman;
 mod error;
 pub mod reading;
+pub mod rto;
 pub mod sim;
 pub mod stats;
 pub mod telemetry;

@@ -75,6 +75,15 @@ pub trait Transport: Send {
     fn describe(&self) -> String {
         String::from("byte stream")
     }
+
+    /// `Some` when the link's round trip is not known in advance (a network
+    /// hop before the UART) and the client should time each attempt from
+    /// the round trips it measures ([`rto`](crate::rto)) rather than use
+    /// its fixed [`Config::timeout`](crate::Config::timeout). `None` (the
+    /// default) for a serial port or an in-process device.
+    fn adaptive_timeout(&self) -> Option<crate::rto::RtoConfig> {
+        None
+    }
 }
 
 impl<T: Transport + ?Sized> Transport for Box<T> {
@@ -90,6 +99,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
     fn describe(&self) -> String {
         (**self).describe()
     }
+    fn adaptive_timeout(&self) -> Option<crate::rto::RtoConfig> {
+        (**self).adaptive_timeout()
+    }
 }
 
 impl<T: Transport + ?Sized> Transport for &mut T {
@@ -104,6 +116,9 @@ impl<T: Transport + ?Sized> Transport for &mut T {
     }
     fn describe(&self) -> String {
         (**self).describe()
+    }
+    fn adaptive_timeout(&self) -> Option<crate::rto::RtoConfig> {
+        (**self).adaptive_timeout()
     }
 }
 

@@ -1,8 +1,35 @@
 //! TCP transport, for the simulator's `rover sim --tcp ADDR` or a
-//! serial-to-TCP bridge.
+//! serial-to-TCP bridge (ser2net, socat) in front of the board's UART; see
+//! `docs/network.md`.
 //!
-//! The connection sets `TCP_NODELAY`: commands are 27 bytes and every one
-//! waits for its answer, so Nagle's algorithm would only add latency.
+//! # Small segments, both ways
+//!
+//! Commands are 27 bytes and every one waits for its answer, so two TCP
+//! habits meant for bulk transfers only add latency here:
+//!
+//! - **Nagle's algorithm** holds a small segment back while an earlier one
+//!   is unacknowledged. The connection sets `TCP_NODELAY`, so each command
+//!   leaves at once.
+//! - **Delayed acknowledgements**: a receiver waits (40 ms on Linux) before
+//!   acknowledging, hoping to piggyback the ACK on data of its own. A bridge
+//!   forwards an answer a few bytes at a time as the UART delivers them;
+//!   if the bridge has Nagle on (socat's and ser2net's default), its second
+//!   segment waits for the ACK of the first, which this end delays: 40 ms
+//!   lost on every answer. On Linux (and Android) the transport sets
+//!   `TCP_QUICKACK` before each wait for input and again after each read,
+//!   since the kernel drops back to delayed ACKs on its own. Other systems
+//!   have no per-socket switch: macOS and the BSDs delay ACKs as their
+//!   `net.inet.tcp.delayed_ack` sysctl says, Windows as its
+//!   `TcpAckFrequency` registry value says. There, turn Nagle off on the
+//!   bridge instead (`nodelay` for socat, `tcp(nodelay)` for ser2net),
+//!   which fixes the stall at its source for every client.
+//!
+//! # Timeouts
+//!
+//! A network hop makes the round trip unknown in advance, so the transport
+//! asks the client for attempt timeouts that follow the measured round trip
+//! ([`Transport::adaptive_timeout`], [`crate::rto`]), generous until the
+//! first answer. [`TcpBuilder::adaptive_timeout`] changes or turns that off.
 //!
 //! ```no_run
 //! use roverhat::transport::TcpTransport;
@@ -23,6 +50,7 @@ use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::time::{Duration, Instant};
 
 use super::Transport;
+use crate::rto::RtoConfig;
 use crate::Error;
 
 /// Options for a TCP connection; see [`TcpTransport::builder`].
@@ -31,6 +59,8 @@ pub struct TcpBuilder {
     addr: String,
     connect_timeout: Duration,
     nodelay: bool,
+    quickack: bool,
+    rto: Option<RtoConfig>,
 }
 
 impl TcpBuilder {
@@ -45,6 +75,25 @@ impl TcpBuilder {
     #[must_use]
     pub fn nodelay(mut self, nodelay: bool) -> Self {
         self.nodelay = nodelay;
+        self
+    }
+
+    /// Whether to keep delayed acknowledgements off while waiting for
+    /// input, through `TCP_QUICKACK` (default `true`; Linux and Android
+    /// only, elsewhere this does nothing).
+    #[must_use]
+    pub fn quickack(mut self, quickack: bool) -> Self {
+        self.quickack = quickack;
+        self
+    }
+
+    /// How the client times attempts over this link: `Some` for timeouts
+    /// that follow the measured round trip (default
+    /// [`RtoConfig::default`]), `None` for the client's fixed
+    /// [`Config::timeout`](crate::Config::timeout).
+    #[must_use]
+    pub fn adaptive_timeout(mut self, rto: Option<RtoConfig>) -> Self {
+        self.rto = rto;
         self
     }
 
@@ -65,10 +114,14 @@ impl TcpBuilder {
             match TcpStream::connect_timeout(&addr, timeout) {
                 Ok(stream) => {
                     stream.set_nodelay(self.nodelay).map_err(connect_err)?;
-                    return Ok(TcpTransport {
+                    let link = TcpTransport {
                         stream,
                         name: format!("tcp {addr}"),
-                    });
+                        quickack: self.quickack,
+                        rto: self.rto,
+                    };
+                    link.quick_ack().map_err(connect_err)?;
+                    return Ok(link);
                 }
                 Err(e) => last = e,
             }
@@ -82,6 +135,8 @@ impl TcpBuilder {
 pub struct TcpTransport {
     stream: TcpStream,
     name: String,
+    quickack: bool,
+    rto: Option<RtoConfig>,
 }
 
 impl TcpTransport {
@@ -92,6 +147,8 @@ impl TcpTransport {
             addr: addr.into(),
             connect_timeout: Duration::from_secs(2),
             nodelay: true,
+            quickack: true,
+            rto: Some(RtoConfig::default()),
         }
     }
 
@@ -103,17 +160,57 @@ impl TcpTransport {
         TcpTransport::builder(addr).connect()
     }
 
-    /// Wraps a connected stream (sets `TCP_NODELAY`).
+    /// Wraps a connected stream with the default options (sets
+    /// `TCP_NODELAY`, quick ACKs, adaptive timeouts).
     ///
     /// # Errors
-    /// Setting the socket option failed.
+    /// Setting a socket option failed.
     pub fn from_stream(stream: TcpStream) -> io::Result<TcpTransport> {
         stream.set_nodelay(true)?;
         let name = match stream.peer_addr() {
             Ok(a) => format!("tcp {a}"),
             Err(_) => String::from("tcp"),
         };
-        Ok(TcpTransport { stream, name })
+        let link = TcpTransport {
+            stream,
+            name,
+            quickack: true,
+            rto: Some(RtoConfig::default()),
+        };
+        link.quick_ack()?;
+        Ok(link)
+    }
+
+    /// Turns delayed acknowledgements off until the kernel next turns them
+    /// back on (`TCP_QUICKACK` is not sticky), where the system has the
+    /// switch.
+    #[cfg(any(target_os = "linux", target_os = "android"))]
+    fn quick_ack(&self) -> io::Result<()> {
+        if self.quickack {
+            socket2::SockRef::from(&self.stream).set_tcp_quickack(true)?;
+        }
+        Ok(())
+    }
+
+    /// Other systems have no per-socket switch for delayed ACKs (see the
+    /// module docs).
+    #[cfg(not(any(target_os = "linux", target_os = "android")))]
+    #[allow(clippy::unused_self, clippy::unnecessary_wraps)]
+    fn quick_ack(&self) -> io::Result<()> {
+        Ok(())
+    }
+
+    /// Reads once with the read timeout already set, re-arming quick ACKs
+    /// before the wait and after the data.
+    /// Quick ACKs only save time, so failing to set them is not an error
+    /// of the read.
+    fn read_once(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        let _ = self.quick_ack();
+        let r = self.stream.read(buf);
+        if matches!(r, Ok(n) if n > 0) {
+            let _ = self.quick_ack();
+        }
+        r
     }
 }
 
@@ -138,7 +235,7 @@ impl Transport for TcpTransport {
         // A zero read timeout means "block forever" to the OS: poll instead.
         if wait.is_zero() {
             self.stream.set_nonblocking(true)?;
-            let r = self.stream.read(buf);
+            let r = self.read_once(buf);
             self.stream.set_nonblocking(false)?;
             return match r {
                 Ok(0) => Err(eof()),
@@ -148,7 +245,7 @@ impl Transport for TcpTransport {
             };
         }
         self.stream.set_read_timeout(Some(wait))?;
-        match self.stream.read(buf) {
+        match self.read_once(buf) {
             Ok(0) => Err(eof()),
             Ok(n) => Ok(n),
             Err(e)
@@ -184,6 +281,10 @@ impl Transport for TcpTransport {
 
     fn describe(&self) -> String {
         self.name.clone()
+    }
+
+    fn adaptive_timeout(&self) -> Option<RtoConfig> {
+        self.rto
     }
 }
 
@@ -226,6 +327,53 @@ mod tests {
             .read(&mut buf, Instant::now() + Duration::from_millis(200))
             .unwrap_err();
         assert_eq!(err.kind(), io::ErrorKind::UnexpectedEof);
+    }
+
+    #[test]
+    fn options_and_timing_hint() {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap().to_string();
+        let host = TcpTransport::connect(&addr).unwrap();
+        assert!(host.stream.nodelay().unwrap());
+        assert_eq!(host.adaptive_timeout(), Some(RtoConfig::default()));
+        let fixed = TcpTransport::builder(&addr)
+            .adaptive_timeout(None)
+            .quickack(false)
+            .connect()
+            .unwrap();
+        assert_eq!(fixed.adaptive_timeout(), None);
+        let (peer, _) = listener.accept().unwrap();
+        let accepted = TcpTransport::from_stream(peer).unwrap();
+        assert!(accepted.adaptive_timeout().is_some());
+    }
+
+    /// Quick ACKs are on after connecting and again after every read that
+    /// brought data (the kernel turns them off on its own).
+    #[cfg(any(target_os = "linux", target_os = "android"))]
+    #[test]
+    fn quick_acks_are_rearmed_around_reads() {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap().to_string();
+        let mut host = TcpTransport::connect(&addr).unwrap();
+        let (mut peer, _) = listener.accept().unwrap();
+        let quick = |t: &TcpTransport| socket2::SockRef::from(&t.stream).tcp_quickack().unwrap();
+        assert!(quick(&host));
+        let mut buf = [0u8; 64];
+        for _ in 0..20 {
+            host.write_all(&[0u8; 27]).unwrap();
+            let mut cmd = [0u8; 27];
+            peer.read_exact(&mut cmd).unwrap();
+            for chunk in [0u8; 39].chunks(7) {
+                peer.write_all(chunk).unwrap();
+            }
+            let mut got = 0;
+            while got < 39 {
+                got += host
+                    .read(&mut buf, Instant::now() + Duration::from_millis(500))
+                    .unwrap();
+                assert!(quick(&host));
+            }
+        }
     }
 
     #[test]
