@@ -13,8 +13,10 @@
 //!
 //! Each NOP is sent once: a lost answer counts as lost rather than being
 //! retried. If every answer is lost the exit status is 3; some lost is
-//! still a success, with the loss reported. Ctrl-C stops early and prints
-//! the figures so far.
+//! still a success, with the loss reported. A link that answers nothing
+//! for [`DEAD_AFTER`] (a bridge that hangs, a board that lost power) ends
+//! the run early, with the figures so far and exit status 3. Ctrl-C stops
+//! early and prints the figures so far.
 //!
 //! ```
 //! use roverhat_cli::ping::wire_limit_per_s;
@@ -40,6 +42,10 @@ pub struct PingArgs {
           value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     pub count: u32,
 }
+
+/// How long a run goes on without any answer before it reports the link
+/// dead.
+pub const DEAD_AFTER: Duration = Duration::from_secs(3);
 
 /// Bits a byte takes on an 8N1 line: start, eight data, stop.
 pub const BITS_PER_BYTE: u32 = 10;
@@ -108,11 +114,22 @@ pub fn run(args: &PingArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>) 
     let mut sent = 0u32;
     let mut last_loss: Option<Error> = None;
     let start = Instant::now();
+    let mut last_answer = start;
+    let mut dead = false;
     while sent < args.count && !interrupt::requested() {
         sent += 1;
         match rover.nop() {
-            Ok(reply) => latencies.push(reply.latency),
-            Err(e @ Error::NoResponse { .. }) => last_loss = Some(e),
+            Ok(reply) => {
+                latencies.push(reply.latency);
+                last_answer = Instant::now();
+            }
+            Err(e @ Error::NoResponse { .. }) => {
+                last_loss = Some(e);
+                if last_answer.elapsed() >= DEAD_AFTER {
+                    dead = true;
+                    break;
+                }
+            }
             Err(e) => return con.fail(&Failure::Sdk(e)),
         }
     }
@@ -140,7 +157,7 @@ pub fn run(args: &PingArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>) 
     };
     con.print(&text);
     match last_loss {
-        Some(e) if summary.answered == 0 => con.fail(&Failure::Sdk(e)),
+        Some(e) if summary.answered == 0 || dead => con.fail(&Failure::Sdk(e)),
         _ => Exit::Success,
     }
 }

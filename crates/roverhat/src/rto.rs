@@ -22,11 +22,14 @@
 //!   measured (Karn's rule): its answer may be the late answer to the
 //!   attempt before.
 //!
-//! `G` ([`RtoConfig::slack`], 40 ms by default) is the least margin kept
+//! `G` ([`RtoConfig::slack`], 100 ms by default) is the least margin kept
 //! above the smoothed round trip. On a quiet link the deviation shrinks to
 //! almost nothing, and a timeout that close to the mean would lose every
-//! answer that one scheduler hiccup or one delayed TCP acknowledgement (at
-//! least 40 ms on Linux) holds up.
+//! answer that one stall holds up: a busy Pi or host descheduling the
+//! bridge or the client for tens of milliseconds, or a delayed TCP
+//! acknowledgement (40 ms on Linux, up to 200 ms elsewhere). A generous
+//! margin costs little over TCP, which loses no bytes itself: only an
+//! answer the UART really lost waits the whole timeout.
 //!
 //! ```
 //! use roverhat::rto::{RtoConfig, RtoEstimator};
@@ -38,7 +41,7 @@
 //!     rto.on_round_trip(Duration::from_millis(36));
 //! }
 //! let t = rto.timeout();
-//! assert!(t > Duration::from_millis(76) && t < Duration::from_millis(80), "{t:?}");
+//! assert!(t >= Duration::from_millis(136) && t < Duration::from_millis(140), "{t:?}");
 //! rto.on_timeout();
 //! assert_eq!(rto.timeout(), 2 * t);
 //! ```
@@ -66,7 +69,7 @@ pub struct RtoConfig {
     /// link is reported within a few seconds even by a command sent three
     /// times).
     pub max: Duration,
-    /// The least margin above the smoothed round trip (`G`, default 40 ms).
+    /// The least margin above the smoothed round trip (`G`, default 100 ms).
     pub slack: Duration,
 }
 
@@ -76,7 +79,7 @@ impl Default for RtoConfig {
             initial: Duration::from_secs(1),
             min: WIRE_ROUND_TRIP,
             max: Duration::from_secs(1),
-            slack: Duration::from_millis(40),
+            slack: Duration::from_millis(100),
         }
     }
 }
@@ -218,7 +221,7 @@ mod tests {
         rto.on_round_trip(ms(100));
         assert_eq!(rto.srtt(), Some(ms(100)));
         assert_eq!(rto.rttvar(), Some(ms(50)));
-        // 100 + max(40, 4 * 50)
+        // 100 + max(100, 4 * 50)
         assert_eq!(rto.timeout(), ms(300));
     }
 
@@ -241,7 +244,7 @@ mod tests {
         }
         assert_eq!(rto.srtt(), Some(ms(6)));
         let t = rto.timeout();
-        assert!(t >= ms(46) && t < ms(47), "{t:?}");
+        assert!(t >= ms(106) && t < ms(107), "{t:?}");
     }
 
     #[test]
@@ -273,7 +276,7 @@ mod tests {
         assert_eq!(rto.timeout(), ms(1000));
         // One measured round trip brings it back to the estimate.
         rto.on_round_trip(ms(6));
-        assert!(rto.timeout() < ms(50), "{:?}", rto.timeout());
+        assert!(rto.timeout() < ms(110), "{:?}", rto.timeout());
     }
 
     #[test]
@@ -287,7 +290,7 @@ mod tests {
             rto.on_round_trip(ms(36));
         }
         let t = rto.timeout();
-        assert!(t > ms(75) && t < ms(80), "{t:?}");
+        assert!(t > ms(135) && t < ms(140), "{t:?}");
     }
 
     #[test]
