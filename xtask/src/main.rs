@@ -11,6 +11,7 @@ mod campaigns;
 mod ci;
 mod footprint;
 mod fuzz;
+mod network;
 mod tidy;
 mod util;
 
@@ -33,6 +34,9 @@ enum Task {
     Footprint(footprint::Args),
     /// Every cargo-fuzz target for a short time (nightly, cargo-fuzz).
     Fuzz(fuzz::Args),
+    /// `rover ping` and a Python socket client through socat and ser2net
+    /// (target/bench/network.json and a Markdown table).
+    BenchNetwork(network::Args),
     /// The fault campaigns and their counts.
     Campaigns(campaigns::Args),
     /// Checks that docs and code agree (decision ids, command grammar).
@@ -47,6 +51,7 @@ fn main() -> anyhow::Result<()> {
         Task::Footprint(args) => footprint::run(&args).map(|_| ()),
         Task::Fuzz(args) => fuzz::run(&args),
         Task::Campaigns(args) => campaigns::run(&args),
+        Task::BenchNetwork(args) => network::run(&args),
         Task::Tidy => tidy::run(),
     }
 }

@@ -1,0 +1,386 @@
+//! `cargo xtask bench-network`: `rover ping` through serial-to-TCP bridges
+//! on this machine, beside a plain Python socket client
+//! (`bench/tcp_ping.py`), as `docs/network.md` sets them up.
+//!
+//! The paced twin (`rover sim --baud 115200 --pty-link`) stands in for the
+//! board; each row puts a bridge in front of its pty on a free loopback
+//! port: none (`rover --port` on the pty itself), socat as first started,
+//! socat with `nodelay`, ser2net with a plain TCP accepter, and ser2net
+//! with the configuration `docs/network.md` documents. Every client run
+//! gets a fresh bridge (socat without `fork` serves one connection).
+//!
+//! Writes the figures to `target/bench/network.json` and prints them as a
+//! Markdown table. Needs `socat`, `ser2net` and `python3`.
+
+use crate::util;
+use anyhow::{bail, Context, Result};
+use serde_json::{json, Value};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Options of `cargo xtask bench-network`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// NOPs each client sends through each bridge.
+    #[arg(long, default_value_t = 500)]
+    pub count: u32,
+    /// Use the debug build of `rover` (faster to build, slower twin).
+    #[arg(long)]
+    pub debug: bool,
+}
+
+/// Commands a second a 115200-baud wire carries when each waits for its
+/// answer (D23).
+const WIRE_LIMIT_PER_S: f64 = 174.5;
+
+/// A child process, killed when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn(cmd: &mut Command) -> Result<Proc> {
+    let child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .with_context(|| format!("cannot start {}", util::show(cmd)))?;
+    Ok(Proc(child))
+}
+
+fn wait_for(mut ready: impl FnMut() -> bool, what: &str) -> Result<()> {
+    let give_up = Instant::now() + Duration::from_secs(10);
+    while !ready() {
+        if Instant::now() > give_up {
+            bail!("{what} did not appear in 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
+}
+
+fn free_port() -> Result<u16> {
+    Ok(TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+/// Whether something listens on 127.0.0.1:`port` (read from /proc, so no
+/// connection is opened).
+fn listening(port: u16) -> bool {
+    let want = format!("0100007F:{port:04X}");
+    std::fs::read_to_string("/proc/net/tcp").is_ok_and(|t| {
+        t.lines().any(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            f.get(1) == Some(&want.as_str()) && f.get(3) == Some(&"0A")
+        })
+    })
+}
+
+/// The bridges of the table.
+#[derive(Debug, Clone, Copy)]
+enum Bridge {
+    None,
+    SocatDefault,
+    SocatNodelay,
+    Ser2netDefault,
+    Ser2netDocumented,
+}
+
+impl Bridge {
+    const ALL: [Bridge; 5] = [
+        Bridge::None,
+        Bridge::SocatDefault,
+        Bridge::SocatNodelay,
+        Bridge::Ser2netDefault,
+        Bridge::Ser2netDocumented,
+    ];
+
+    fn name(self) -> &'static str {
+        match self {
+            Bridge::None => "none (`rover --port` on the pty)",
+            Bridge::SocatDefault => "socat `TCP-LISTEN:P,reuseaddr FILE:PTY,raw,echo=0`",
+            Bridge::SocatNodelay => "socat with `,nodelay`",
+            Bridge::Ser2netDefault => "ser2net `accepter: tcp,...`, `connector: serialdev,PTY,115200n81,local`",
+            Bridge::Ser2netDocumented => "ser2net, the configuration of docs/network.md",
+        }
+    }
+
+    fn key(self) -> &'static str {
+        match self {
+            Bridge::None => "none",
+            Bridge::SocatDefault => "socat_default",
+            Bridge::SocatNodelay => "socat_nodelay",
+            Bridge::Ser2netDefault => "ser2net_default",
+            Bridge::Ser2netDocumented => "ser2net_documented",
+        }
+    }
+
+    /// Starts the bridge in front of `pty` on `port`.
+    fn start(self, pty: &Path, port: u16, dir: &Path) -> Result<Option<Proc>> {
+        let proc = match self {
+            Bridge::None => return Ok(None),
+            Bridge::SocatDefault | Bridge::SocatNodelay => {
+                let nodelay = if matches!(self, Bridge::SocatNodelay) {
+                    ",nodelay"
+                } else {
+                    ""
+                };
+                spawn(
+                    Command::new("socat")
+                        .arg(format!("TCP-LISTEN:{port},bind=127.0.0.1,reuseaddr{nodelay}"))
+                        .arg(format!("FILE:{},raw,echo=0", pty.display())),
+                )?
+            }
+            Bridge::Ser2netDefault | Bridge::Ser2netDocumented => {
+                let yaml = if matches!(self, Bridge::Ser2netDefault) {
+                    format!(
+                        "connection: &rover\n  accepter: tcp,127.0.0.1,{port}\n  \
+                         connector: serialdev,{},115200n81,local\n",
+                        pty.display()
+                    )
+                } else {
+                    documented_ser2net(pty, port)?
+                };
+                let config = dir.join(format!("ser2net-{port}.yaml"));
+                std::fs::write(&config, yaml)?;
+                spawn(
+                    Command::new(ser2net())
+                        .arg("-n")
+                        .arg("-c")
+                        .arg(&config)
+                        .arg("-P")
+                        .arg(dir.join(format!("ser2net-{port}.pid"))),
+                )?
+            }
+        };
+        wait_for(|| listening(port), self.name())?;
+        Ok(Some(proc))
+    }
+}
+
+/// `ser2net` from `PATH` or `/usr/sbin`.
+fn ser2net() -> PathBuf {
+    if util::have("ser2net") {
+        PathBuf::from("ser2net")
+    } else {
+        PathBuf::from("/usr/sbin/ser2net")
+    }
+}
+
+/// The ser2net configuration of `docs/network.md`, for `pty` on `port`.
+fn documented_ser2net(pty: &Path, port: u16) -> Result<String> {
+    let doc = std::fs::read_to_string(util::root().join("docs/network.md"))
+        .context("cannot read docs/network.md")?;
+    let body = doc
+        .split_once("<!-- ser2net.yaml -->")
+        .and_then(|(_, rest)| rest.split_once("```yaml\n"))
+        .and_then(|(_, rest)| rest.split_once("```"))
+        .map(|(body, _)| body)
+        .context("docs/network.md has no ser2net.yaml block")?;
+    Ok(body
+        .replace("/dev/serial0", &pty.display().to_string())
+        .replace("3333", &port.to_string()))
+}
+
+/// Runs a client that prints one JSON object.
+fn client_json(cmd: &mut Command) -> Result<Value> {
+    let out = cmd
+        .stderr(Stdio::piped())
+        .output()
+        .with_context(|| format!("cannot start {}", util::show(cmd)))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.trim()).with_context(|| {
+        format!(
+            "{} printed no JSON: {text} {}",
+            util::show(cmd),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+/// The figures every client reports, by the same names.
+fn figures(v: &Value) -> Value {
+    json!({
+        "commands_per_s": v["commands_per_s"],
+        "p50_ms": v["p50_ms"],
+        "p99_ms": v["p99_ms"],
+        "max_ms": v["max_ms"],
+        "answered": v["answered"],
+        "lost": v["lost"],
+    })
+}
+
+fn cell(v: &Value) -> String {
+    if v.is_null() {
+        return String::from("-");
+    }
+    let f = |k: &str| v[k].as_f64().map_or("-".into(), |x| format!("{x:.1}"));
+    format!(
+        "{}/s, p50 {} ms, p99 {} ms, {} lost",
+        f("commands_per_s"),
+        f("p50_ms"),
+        f("p99_ms"),
+        v["lost"]
+    )
+}
+
+/// Runs the task.
+pub fn run(args: &Args) -> Result<()> {
+    for tool in ["socat", "python3"] {
+        if !util::have(tool) {
+            bail!("`{tool}` is needed: apt-get install -y socat ser2net python3");
+        }
+    }
+    if !util::have("ser2net") && !Path::new("/usr/sbin/ser2net").exists() {
+        bail!("`ser2net` is needed: apt-get install -y ser2net");
+    }
+    let mut build = util::cargo();
+    build.args(["build", "-p", "roverhat-cli", "--bin", "rover"]);
+    if !args.debug {
+        build.arg("--release");
+    }
+    util::run(&mut build)?;
+    let profile = if args.debug { "debug" } else { "release" };
+    let rover = util::target_dir().join(profile).join("rover");
+    let python = util::root().join("bench/tcp_ping.py");
+
+    let out_dir = util::target_dir().join("bench");
+    let scratch = out_dir.join("network-run");
+    let _ = std::fs::remove_dir_all(&scratch);
+    std::fs::create_dir_all(&scratch)?;
+    let pty = scratch.join("pty");
+    let _twin = spawn(
+        Command::new(&rover)
+            .args(["sim", "--baud", "115200", "--pty-link"])
+            .arg(&pty),
+    )?;
+    wait_for(|| pty.exists(), "the twin's pty")?;
+
+    let count = args.count.to_string();
+    let mut rows = Vec::new();
+    for bridge in Bridge::ALL {
+        eprintln!("bench-network: {}", bridge.name());
+        let port = free_port()?;
+        let sdk = {
+            let _b = bridge.start(&pty, port, &scratch)?;
+            let mut cmd = Command::new(&rover);
+            match bridge {
+                Bridge::None => cmd.arg("--port").arg(&pty),
+                _ => cmd.args(["--tcp", &format!("127.0.0.1:{port}")]),
+            };
+            cmd.args(["--baud", "115200", "ping", "--count", &count, "--json"]);
+            figures(&client_json(&mut cmd)?)
+        };
+        let python_figures = match bridge {
+            Bridge::None => Value::Null,
+            _ => {
+                let port = free_port()?;
+                let _b = bridge.start(&pty, port, &scratch)?;
+                figures(&client_json(
+                    Command::new("python3")
+                        .arg(&python)
+                        .arg(format!("127.0.0.1:{port}"))
+                        .args(["--count", &count]),
+                )?)
+            }
+        };
+        rows.push(json!({
+            "bridge": bridge.key(),
+            "name": bridge.name(),
+            "rover": sdk,
+            "python": python_figures,
+        }));
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
+
+    let versions = json!({
+        "socat": first_line(Command::new("socat").arg("-V"), "socat version"),
+        "ser2net": first_line(Command::new(ser2net()).arg("-v"), "ser2net version"),
+    });
+    let report = json!({
+        "command": format!("cargo xtask bench-network --count {}{}", args.count, if args.debug { " --debug" } else { "" }),
+        "build": profile,
+        "count": args.count,
+        "wire_limit_per_s": WIRE_LIMIT_PER_S,
+        "cores": std::thread::available_parallelism().map_or(0, |n| n.get()),
+        "versions": versions,
+        "rows": rows,
+    });
+    std::fs::create_dir_all(&out_dir)?;
+    let path = out_dir.join("network.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    eprintln!("wrote {}", path.display());
+    print!("{}", markdown(&report));
+    Ok(())
+}
+
+fn first_line(cmd: &mut Command, containing: &str) -> Value {
+    let Ok(out) = cmd.stderr(Stdio::piped()).output() else {
+        return Value::Null;
+    };
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text.lines()
+        .find(|l| l.contains(containing))
+        .map_or(Value::Null, |l| Value::String(l.trim().to_string()))
+}
+
+/// The figures as a Markdown table, one row a bridge.
+fn markdown(report: &Value) -> String {
+    let mut t = format!(
+        "{} NOPs a client through each bridge in front of the paced twin \
+         (`rover sim --baud 115200 --pty-link`), loopback; wire limit {} commands/s (D23).\n\n\
+         | bridge | `rover ping` (SDK) | Python socket client |\n|---|---|---|\n",
+        report["count"], report["wire_limit_per_s"]
+    );
+    for row in report["rows"].as_array().into_iter().flatten() {
+        t.push_str(&format!(
+            "| {} | {} | {} |\n",
+            row["name"].as_str().unwrap_or("?"),
+            cell(&row["rover"]),
+            cell(&row["python"])
+        ));
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn documented_config_is_found_and_filled_in() {
+        let yaml = documented_ser2net(Path::new("/tmp/x/pty"), 4242).unwrap();
+        assert!(yaml.contains("serialdev,/tmp/x/pty,115200n81,local"), "{yaml}");
+        assert!(yaml.contains("127.0.0.1,4242"), "{yaml}");
+        assert!(yaml.contains("nodelay") && yaml.contains("chardelay: false"));
+    }
+
+    #[test]
+    fn table_cells() {
+        let report = json!({
+            "count": 10,
+            "wire_limit_per_s": 174.5,
+            "rows": [{
+                "name": "socat",
+                "rover": {"commands_per_s": 160.04, "p50_ms": 5.86, "p99_ms": 9.0, "lost": 0},
+                "python": null,
+            }],
+        });
+        let t = markdown(&report);
+        assert!(
+            t.contains("| socat | 160.0/s, p50 5.9 ms, p99 9.0 ms, 0 lost | - |"),
+            "{t}"
+        );
+    }
+}
