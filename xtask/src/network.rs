@@ -106,7 +106,9 @@ impl Bridge {
             Bridge::None => "none (`rover --port` on the pty)",
             Bridge::SocatDefault => "socat `TCP-LISTEN:P,reuseaddr FILE:PTY,raw,echo=0`",
             Bridge::SocatNodelay => "socat with `,nodelay`",
-            Bridge::Ser2netDefault => "ser2net `accepter: tcp,...`, `connector: serialdev,PTY,115200n81,local`",
+            Bridge::Ser2netDefault => {
+                "ser2net `accepter: tcp,...`, `connector: serialdev,PTY,115200n81,local`"
+            }
             Bridge::Ser2netDocumented => "ser2net, the configuration of docs/network.md",
         }
     }
@@ -133,7 +135,9 @@ impl Bridge {
                 };
                 spawn(
                     Command::new("socat")
-                        .arg(format!("TCP-LISTEN:{port},bind=127.0.0.1,reuseaddr{nodelay}"))
+                        .arg(format!(
+                            "TCP-LISTEN:{port},bind=127.0.0.1,reuseaddr{nodelay}"
+                        ))
                         .arg(format!("FILE:{},raw,echo=0", pty.display())),
                 )?
             }
@@ -361,7 +365,10 @@ mod tests {
     #[test]
     fn documented_config_is_found_and_filled_in() {
         let yaml = documented_ser2net(Path::new("/tmp/x/pty"), 4242).unwrap();
-        assert!(yaml.contains("serialdev,/tmp/x/pty,115200n81,local"), "{yaml}");
+        assert!(
+            yaml.contains("serialdev,/tmp/x/pty,115200n81,local"),
+            "{yaml}"
+        );
         assert!(yaml.contains("127.0.0.1,4242"), "{yaml}");
         assert!(yaml.contains("nodelay") && yaml.contains("chardelay: false"));
     }

@@ -112,3 +112,8 @@ pub use transport::Transport;
 #[cfg(doctest)]
 #[doc = include_str!("../../../docs/user-guide.md")]
 pub struct UserGuide;
+
+/// The SDK examples of `docs/network.md`, compiled as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../../../docs/network.md")]
+pub struct NetworkGuide;

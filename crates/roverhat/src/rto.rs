@@ -115,7 +115,9 @@ impl RtoConfig {
 
     /// `value` held between `min` and `max` (`max` wins if they cross).
     fn clamp(&self, value: Duration) -> Duration {
-        value.max(self.min).min(self.max.max(Duration::from_millis(1)))
+        value
+            .max(self.min)
+            .min(self.max.max(Duration::from_millis(1)))
     }
 }
 
