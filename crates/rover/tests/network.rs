@@ -71,15 +71,6 @@ impl Proc {
             .unwrap_or_else(|e| panic!("cannot start {cmd:?}: {e}"));
         Proc(child)
     }
-
-    fn signal(&self, sig: &str) {
-        let ok = Command::new("kill")
-            .args([sig, &self.0.id().to_string()])
-            .status()
-            .unwrap()
-            .success();
-        assert!(ok, "kill {sig} failed");
-    }
 }
 
 impl Drop for Proc {
