@@ -29,6 +29,10 @@ pub struct Args {
     /// Use the debug build of `rover` (faster to build, slower twin).
     #[arg(long)]
     pub debug: bool,
+    /// Measure this `rover` binary (an older build, say) instead of
+    /// building one.
+    #[arg(long, value_name = "PATH")]
+    pub rover: Option<PathBuf>,
 }
 
 /// Commands a second a 115200-baud wire carries when each waits for its
@@ -244,14 +248,19 @@ pub fn run(args: &Args) -> Result<()> {
     if !util::have("ser2net") && !Path::new("/usr/sbin/ser2net").exists() {
         bail!("`ser2net` is needed: apt-get install -y ser2net");
     }
-    let mut build = util::cargo();
-    build.args(["build", "-p", "roverhat-cli", "--bin", "rover"]);
-    if !args.debug {
-        build.arg("--release");
-    }
-    util::run(&mut build)?;
     let profile = if args.debug { "debug" } else { "release" };
-    let rover = util::target_dir().join(profile).join("rover");
+    let rover = match &args.rover {
+        Some(path) => path.clone(),
+        None => {
+            let mut build = util::cargo();
+            build.args(["build", "-p", "roverhat-cli", "--bin", "rover"]);
+            if !args.debug {
+                build.arg("--release");
+            }
+            util::run(&mut build)?;
+            util::target_dir().join(profile).join("rover")
+        }
+    };
     let python = util::root().join("bench/tcp_ping.py");
 
     let out_dir = util::target_dir().join("bench");
@@ -308,8 +317,13 @@ pub fn run(args: &Args) -> Result<()> {
         "ser2net": first_line(Command::new(ser2net()).arg("-v"), "ser2net version"),
     });
     let report = json!({
-        "command": format!("cargo xtask bench-network --count {}{}", args.count, if args.debug { " --debug" } else { "" }),
-        "build": profile,
+        "command": format!(
+            "cargo xtask bench-network --count {}{}{}",
+            args.count,
+            if args.debug { " --debug" } else { "" },
+            args.rover.as_ref().map_or(String::new(), |p| format!(" --rover {}", p.display()))
+        ),
+        "build": if args.rover.is_some() { "given" } else { profile },
         "count": args.count,
         "wire_limit_per_s": WIRE_LIMIT_PER_S,
         "cores": std::thread::available_parallelism().map_or(0, |n| n.get()),
