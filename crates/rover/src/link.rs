@@ -20,6 +20,9 @@
 //! let cli = Cli::parse_from(["rover", "--tcp", "127.0.0.1:7878", "--timeout", "80ms"]);
 //! assert_eq!(cli.link.choice().unwrap(), LinkChoice::Tcp("127.0.0.1:7878".into()));
 //! assert_eq!(cli.link.config().timeout.as_millis(), 80);
+//! // An explicit --timeout holds over TCP too; without one the timeout adapts.
+//! assert!(!cli.link.config().adaptive);
+//! assert!(Cli::parse_from(["rover", "--tcp", "x:1"]).link.config().adaptive);
 //!
 //! let both = Cli::parse_from(["rover", "--tcp", "x:1", "--port", "/dev/ttyUSB0"]);
 //! assert!(both.link.choice().unwrap_err().to_string().contains("one link"));
