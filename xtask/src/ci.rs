@@ -10,7 +10,7 @@ use std::time::Instant;
 
 /// The optional features CI builds and tests, all at once.
 pub const FEATURES: &str =
-    "roverhat/ble,roverhat-tui/gamepad,roverhat-cli/ble,roverhat-cli/gamepad";
+    "roverhat/ble,roverhat-tui/gamepad,roverhat-cli/ble,roverhat-cli/gamepad,roverhat-cli/tls";
 
 /// Options of `cargo xtask ci`.
 #[derive(clap::Args, Debug)]

@@ -50,9 +50,15 @@ pub struct LinkArgs {
     #[arg(long, global = true, value_name = "BAUD", help_heading = "Link")]
     pub baud: Option<u32>,
 
-    /// TCP address of the simulator (`rover sim --tcp ADDR`) or a serial-to-TCP bridge
+    /// TCP address of the simulator (`rover sim --tcp ADDR`) or a serial-to-TCP bridge;
+    /// `tls://HOST:PORT` for a bridge's TLS accepter (feature `tls`, with --tls-ca)
     #[arg(long, global = true, value_name = "ADDR", help_heading = "Link")]
     pub tcp: Option<String>,
+
+    /// PEM file of the CA certificate(s) a `--tcp tls://..` bridge's certificate must chain to
+    #[cfg(feature = "tls")]
+    #[arg(long, global = true, value_name = "FILE", help_heading = "Link")]
+    pub tls_ca: Option<std::path::PathBuf>,
 
     /// Bluetooth LE to a board in the Peripheral role: `--ble` for the first
     /// board advertising the RoverHat service, `--ble=NAME` or `--ble=AA:BB:..`
@@ -209,11 +215,14 @@ impl LinkArgs {
             LinkChoice::Serial { path, baud } => {
                 Rover::new(SerialTransport::builder(path).baud_rate(baud).open()?)
             }
-            LinkChoice::Tcp(addr) => Rover::new(
-                TcpTransport::builder(addr)
-                    .connect_timeout(config.timeout.max(Duration::from_secs(2)))
-                    .connect()?,
-            ),
+            LinkChoice::Tcp(addr) => match addr.strip_prefix("tls://") {
+                Some(tls) => Rover::new(self.open_tls(tls, &config)?),
+                None => Rover::new(
+                    TcpTransport::builder(addr)
+                        .connect_timeout(config.timeout.max(Duration::from_secs(2)))
+                        .connect()?,
+                ),
+            },
             LinkChoice::Sim => {
                 let handle = crate::sim::open(TwinConfig::default(), 1.0)
                     .map_err(|e| Failure::Usage(format!("cannot start the twin: {e}")))?;
@@ -225,6 +234,30 @@ impl LinkArgs {
             LinkChoice::Ble(target) => Rover::over_ble(open_ble(&target)?),
         };
         Ok((rover.with_config(config), twin))
+    }
+
+    /// A `--tcp tls://ADDR` link.
+    #[cfg(feature = "tls")]
+    fn open_tls(
+        &self,
+        addr: &str,
+        config: &Config,
+    ) -> Result<roverhat::transport::TlsTransport, Failure> {
+        let mut builder = roverhat::transport::TlsTransport::builder(addr)
+            .connect_timeout(config.timeout.max(Duration::from_secs(3)));
+        if let Some(ca) = &self.tls_ca {
+            builder = builder.ca_file(ca);
+        }
+        Ok(builder.connect()?)
+    }
+
+    /// Without the `tls` feature a `tls://` address is refused.
+    #[cfg(not(feature = "tls"))]
+    #[allow(clippy::unused_self)]
+    fn open_tls(&self, _addr: &str, _config: &Config) -> Result<TcpTransport, Failure> {
+        Err(Failure::Usage(String::from(
+            "`--tcp tls://..` needs rover built with the cargo feature `tls`",
+        )))
     }
 
     /// The baud rate the wire runs at, when the link is a UART at a known

@@ -203,9 +203,15 @@ fn ser2net(dir: &Path, yaml: &str, port: u16) -> Proc {
 /// and the exit code.
 fn ping(port: u16, count: u32, extra: &[&str]) -> (Value, i32) {
     let addr = format!("127.0.0.1:{port}");
-    let count = count.to_string();
     let mut args = vec!["--tcp", addr.as_str()];
     args.extend_from_slice(extra);
+    ping_with(&args, count)
+}
+
+/// `rover LINK-ARGS ping --count N --json`.
+fn ping_with(link: &[&str], count: u32) -> (Value, i32) {
+    let count = count.to_string();
+    let mut args = link.to_vec();
     args.extend(["ping", "--count", count.as_str(), "--json"]);
     let (out, err, code) = common::run(&args);
     let v = serde_json::from_str(out.trim())
@@ -315,6 +321,83 @@ fn a_bridge_that_hangs_is_reported_within_seconds() {
     let (_, err, code) = common::run(&["--tcp", &format!("127.0.0.1:{port}"), "nop"]);
     assert_eq!(code, 3, "{err}");
     assert!(t0.elapsed() < Duration::from_secs(3), "{:?}", t0.elapsed());
+}
+
+// ---- TLS --------------------------------------------------------------------
+
+/// A self-signed certificate for 127.0.0.1 and its key, made with openssl;
+/// returns (certificate, key).
+#[cfg(feature = "tls")]
+fn self_signed(dir: &Path, name: &str) -> (PathBuf, PathBuf) {
+    let (cert, key) = (
+        dir.join(format!("{name}.crt")),
+        dir.join(format!("{name}.key")),
+    );
+    let ok = Command::new(require("openssl"))
+        .args([
+            "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
+        ])
+        .args([
+            "-subj",
+            "/CN=127.0.0.1",
+            "-addext",
+            "subjectAltName=IP:127.0.0.1",
+        ])
+        .args(["-addext", "basicConstraints=critical,CA:FALSE"])
+        .arg("-keyout")
+        .arg(&key)
+        .arg("-out")
+        .arg(&cert)
+        .stderr(Stdio::null())
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "openssl could not make a certificate");
+    (cert, key)
+}
+
+/// ser2net's TLS accepter with the documented options, and `rover --tcp
+/// tls://..`: every answer, near the plain figures; a certificate the
+/// client does not trust, and plain TCP to the TLS port, are refused.
+#[cfg(feature = "tls")]
+#[test]
+fn ser2net_tls_accepter() {
+    if !bridge_tests() {
+        return;
+    }
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = Scratch::new("tls");
+    let (_twin, pty) = twin(&dir.0);
+    let (cert, key) = self_signed(&dir.0, "bridge");
+    let (other, _) = self_signed(&dir.0, "other");
+    let port = free_port();
+    let yaml = documented_ser2net(&pty, port).replace(
+        "accepter: tcp(nodelay),",
+        &format!(
+            "accepter: ssl(key={},cert={}),tcp(nodelay),",
+            key.display(),
+            cert.display()
+        ),
+    );
+    assert!(yaml.contains("ssl(key="), "{yaml}");
+    let _bridge = ser2net(&dir.0, &yaml, port);
+
+    let addr = format!("tls://127.0.0.1:{port}");
+    let cert_s = cert.display().to_string();
+    let (v, code) = ping_with(&["--tcp", &addr, "--tls-ca", &cert_s], 500);
+    eprintln!("ser2net, TLS: {v}");
+    assert_eq!(code, 0, "{v}");
+    assert_eq!(v["lost"], 0, "{v}");
+    assert!(v["link"].as_str().unwrap().starts_with("tls "), "{v}");
+    assert!(rate(&v) >= 0.7 * WIRE_LIMIT_PER_S, "{v}");
+
+    let other_s = other.display().to_string();
+    let (_, err, code) = common::run(&["--tcp", &addr, "--tls-ca", &other_s, "nop"]);
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("cannot connect"), "{err}");
+    let (_, err, code) = common::run(&["--tcp", &addr, "nop"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--tls-ca"), "{err}");
 }
 
 // ---- a relay that holds answers back --------------------------------------

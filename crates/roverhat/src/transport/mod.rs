@@ -7,6 +7,7 @@
 //!
 //! - [`serial`]: a serial port (the Pi's UART, a USB adapter), 115200 8N1;
 //! - [`tcp`]: a TCP connection, such as the simulator's `rover sim --tcp ADDR`;
+//! - `tls` (cargo feature `tls`): TLS over TCP, for ser2net's TLS accepter;
 //! - [`memory`]: an in-memory pair of ends, for tests and in-process devices.
 //!
 //! # Implementing a transport
@@ -40,10 +41,14 @@ use std::time::{Duration, Instant};
 pub mod memory;
 pub mod serial;
 pub mod tcp;
+#[cfg(feature = "tls")]
+pub mod tls;
 
 pub use memory::MemoryTransport;
 pub use serial::{SerialBuilder, SerialTransport};
 pub use tcp::{TcpBuilder, TcpTransport};
+#[cfg(feature = "tls")]
+pub use tls::{TlsBuilder, TlsTransport};
 
 /// A bidirectional byte stream to a RoverHat's UART (or something that
 /// speaks like one).

@@ -181,22 +181,12 @@ impl TcpTransport {
         Ok(link)
     }
 
-    /// Turns delayed acknowledgements off until the kernel next turns them
-    /// back on (`TCP_QUICKACK` is not sticky), where the system has the
-    /// switch.
-    #[cfg(any(target_os = "linux", target_os = "android"))]
+    /// Turns delayed acknowledgements off, if asked to, until the kernel
+    /// next turns them back on.
     fn quick_ack(&self) -> io::Result<()> {
         if self.quickack {
-            socket2::SockRef::from(&self.stream).set_tcp_quickack(true)?;
+            set_quickack(&self.stream)?;
         }
-        Ok(())
-    }
-
-    /// Other systems have no per-socket switch for delayed ACKs (see the
-    /// module docs).
-    #[cfg(not(any(target_os = "linux", target_os = "android")))]
-    #[allow(clippy::unused_self, clippy::unnecessary_wraps)]
-    fn quick_ack(&self) -> io::Result<()> {
         Ok(())
     }
 
@@ -212,6 +202,21 @@ impl TcpTransport {
         }
         r
     }
+}
+
+/// Turns delayed acknowledgements off until the kernel next turns them
+/// back on (`TCP_QUICKACK` is not sticky), where the system has the switch.
+#[cfg(any(target_os = "linux", target_os = "android"))]
+pub(super) fn set_quickack(stream: &TcpStream) -> io::Result<()> {
+    socket2::SockRef::from(stream).set_tcp_quickack(true)
+}
+
+/// Other systems have no per-socket switch for delayed ACKs (see the
+/// module docs).
+#[cfg(not(any(target_os = "linux", target_os = "android")))]
+#[allow(clippy::unnecessary_wraps)]
+pub(super) fn set_quickack(_stream: &TcpStream) -> io::Result<()> {
+    Ok(())
 }
 
 fn eof() -> io::Error {
