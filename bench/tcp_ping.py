@@ -12,19 +12,23 @@ lost and waiting input is thrown away so the next command starts clean.
 
 The socket is used as a first program would use it: no options set.
 `--nodelay` sets TCP_NODELAY; `--quickack` (Linux) sets TCP_QUICKACK before
-each recv, so this end does not delay its acknowledgements.
+each recv, so this end does not delay its acknowledgements. `--tls-ca FILE`
+speaks TLS (Python's ssl module) to a bridge whose certificate chains to
+FILE, such as ser2net's TLS accepter.
 
 Prints one JSON object: count, answered, lost, elapsed_s, commands_per_s
 and the round-trip times (min, p50, p99, max, in ms, nearest rank; from
 just before the send to the 39th byte received).
 
 Usage: tcp_ping.py HOST:PORT [--count N] [--timeout SECONDS] [--nodelay] [--quickack]
+                   [--tls-ca FILE]
 """
 
 import argparse
 import json
 import math
 import socket
+import ssl
 import sys
 import time
 
@@ -76,7 +80,7 @@ def read_answer(sock, deadline, quickack):
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_QUICKACK, 1)
         try:
             chunk = sock.recv(RESPONSE_LEN - len(resp))
-        except socket.timeout:
+        except (socket.timeout, ssl.SSLWantReadError):
             break
         if not chunk:
             raise ConnectionError("the bridge closed the connection")
@@ -89,7 +93,7 @@ def drain(sock):
     try:
         while sock.recv(4096):
             pass
-    except BlockingIOError:
+    except (BlockingIOError, ssl.SSLWantReadError):
         pass
     finally:
         sock.setblocking(True)
@@ -102,6 +106,7 @@ def main():
     ap.add_argument("--timeout", type=float, default=0.5, help="seconds to wait for an answer")
     ap.add_argument("--nodelay", action="store_true", help="set TCP_NODELAY")
     ap.add_argument("--quickack", action="store_true", help="set TCP_QUICKACK before each recv")
+    ap.add_argument("--tls-ca", metavar="FILE", help="speak TLS, trusting the CA certificates in FILE")
     args = ap.parse_args()
     if args.quickack and not hasattr(socket, "TCP_QUICKACK"):
         print("TCP_QUICKACK is not available on this system", file=sys.stderr)
@@ -114,6 +119,9 @@ def main():
     sock = socket.create_connection((host, int(port)), timeout=2.0)
     if args.nodelay:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    if args.tls_ca:
+        context = ssl.create_default_context(cafile=args.tls_ca)
+        sock = context.wrap_socket(sock, server_hostname=host)
     latencies = []
     lost = 0
     start = time.perf_counter()
@@ -132,7 +140,11 @@ def main():
 
     latencies.sort()
     ms = lambda v: None if v is None else round(v * 1e3, 4)
-    options = [o for o, on in (("nodelay", args.nodelay), ("quickack", args.quickack)) if on]
+    options = [
+        o
+        for o, on in (("nodelay", args.nodelay), ("quickack", args.quickack), ("tls", args.tls_ca))
+        if on
+    ]
     print(
         json.dumps(
             {

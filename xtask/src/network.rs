@@ -5,12 +5,14 @@
 //! The paced twin (`rover sim --baud 115200 --pty-link`) stands in for the
 //! board; each row puts a bridge in front of its pty on a free loopback
 //! port: none (`rover --port` on the pty itself), socat as first started,
-//! socat with `nodelay`, ser2net with a plain TCP accepter, and ser2net
-//! with the configuration `docs/network.md` documents. Every client run
-//! gets a fresh bridge (socat without `fork` serves one connection).
+//! socat with `nodelay`, ser2net with a plain TCP accepter, ser2net with
+//! the configuration `docs/network.md` documents, and the same behind
+//! ser2net's TLS accepter (a self-signed certificate made with openssl;
+//! `rover` built with the feature `tls`). Every client run gets a fresh
+//! bridge (socat without `fork` serves one connection).
 //!
 //! Writes the figures to `target/bench/network.json` and prints them as a
-//! Markdown table. Needs `socat`, `ser2net` and `python3`.
+//! Markdown table. Needs `socat`, `ser2net`, `openssl` and `python3`.
 
 use crate::util;
 use anyhow::{bail, Context, Result};
@@ -94,15 +96,17 @@ enum Bridge {
     SocatNodelay,
     Ser2netDefault,
     Ser2netDocumented,
+    Ser2netTls,
 }
 
 impl Bridge {
-    const ALL: [Bridge; 5] = [
+    const ALL: [Bridge; 6] = [
         Bridge::None,
         Bridge::SocatDefault,
         Bridge::SocatNodelay,
         Bridge::Ser2netDefault,
         Bridge::Ser2netDocumented,
+        Bridge::Ser2netTls,
     ];
 
     fn name(self) -> &'static str {
@@ -114,6 +118,7 @@ impl Bridge {
                 "ser2net `accepter: tcp,...`, `connector: serialdev,PTY,115200n81,local`"
             }
             Bridge::Ser2netDocumented => "ser2net, the configuration of docs/network.md",
+            Bridge::Ser2netTls => "ser2net, the same behind its TLS accepter (`tls://`)",
         }
     }
 
@@ -124,6 +129,7 @@ impl Bridge {
             Bridge::SocatNodelay => "socat_nodelay",
             Bridge::Ser2netDefault => "ser2net_default",
             Bridge::Ser2netDocumented => "ser2net_documented",
+            Bridge::Ser2netTls => "ser2net_tls",
         }
     }
 
@@ -145,15 +151,22 @@ impl Bridge {
                         .arg(format!("FILE:{},raw,echo=0", pty.display())),
                 )?
             }
-            Bridge::Ser2netDefault | Bridge::Ser2netDocumented => {
-                let yaml = if matches!(self, Bridge::Ser2netDefault) {
-                    format!(
+            Bridge::Ser2netDefault | Bridge::Ser2netDocumented | Bridge::Ser2netTls => {
+                let yaml = match self {
+                    Bridge::Ser2netDefault => format!(
                         "connection: &rover\n  accepter: tcp,127.0.0.1,{port}\n  \
                          connector: serialdev,{},115200n81,local\n",
                         pty.display()
-                    )
-                } else {
-                    documented_ser2net(pty, port)?
+                    ),
+                    Bridge::Ser2netTls => documented_ser2net(pty, port)?.replace(
+                        "accepter: tcp(nodelay),",
+                        &format!(
+                            "accepter: ssl(key={},cert={}),tcp(nodelay),",
+                            dir.join("bridge.key").display(),
+                            dir.join("bridge.crt").display()
+                        ),
+                    ),
+                    _ => documented_ser2net(pty, port)?,
                 };
                 let config = dir.join(format!("ser2net-{port}.yaml"));
                 std::fs::write(&config, yaml)?;
@@ -240,9 +253,9 @@ fn cell(v: &Value) -> String {
 
 /// Runs the task.
 pub fn run(args: &Args) -> Result<()> {
-    for tool in ["socat", "python3"] {
+    for tool in ["socat", "python3", "openssl"] {
         if !util::have(tool) {
-            bail!("`{tool}` is needed: apt-get install -y socat ser2net python3");
+            bail!("`{tool}` is needed: apt-get install -y socat ser2net openssl python3");
         }
     }
     if !util::have("ser2net") && !Path::new("/usr/sbin/ser2net").exists() {
@@ -253,7 +266,15 @@ pub fn run(args: &Args) -> Result<()> {
         Some(path) => path.clone(),
         None => {
             let mut build = util::cargo();
-            build.args(["build", "-p", "roverhat-cli", "--bin", "rover"]);
+            build.args([
+                "build",
+                "-p",
+                "roverhat-cli",
+                "--features",
+                "tls",
+                "--bin",
+                "rover",
+            ]);
             if !args.debug {
                 build.arg("--release");
             }
@@ -274,17 +295,42 @@ pub fn run(args: &Args) -> Result<()> {
             .arg(&pty),
     )?;
     wait_for(|| pty.exists(), "the twin's pty")?;
+    let cert = scratch.join("bridge.crt");
+    util::run(
+        Command::new("openssl")
+            .args([
+                "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
+            ])
+            .args([
+                "-subj",
+                "/CN=127.0.0.1",
+                "-addext",
+                "subjectAltName=IP:127.0.0.1",
+            ])
+            .args(["-addext", "basicConstraints=critical,CA:FALSE"])
+            .arg("-keyout")
+            .arg(scratch.join("bridge.key"))
+            .arg("-out")
+            .arg(&cert)
+            .stderr(Stdio::null()),
+    )?;
 
     let count = args.count.to_string();
     let mut rows = Vec::new();
     for bridge in Bridge::ALL {
         eprintln!("bench-network: {}", bridge.name());
         let port = free_port()?;
-        let sdk = {
+        let sdk = if matches!(bridge, Bridge::Ser2netTls) && args.rover.is_some() {
+            // A given build may have no TLS.
+            Value::Null
+        } else {
             let _b = bridge.start(&pty, port, &scratch)?;
             let mut cmd = Command::new(&rover);
             match bridge {
                 Bridge::None => cmd.arg("--port").arg(&pty),
+                Bridge::Ser2netTls => cmd
+                    .args(["--tcp", &format!("tls://127.0.0.1:{port}"), "--tls-ca"])
+                    .arg(&cert),
                 _ => cmd.args(["--tcp", &format!("127.0.0.1:{port}")]),
             };
             cmd.args(["--baud", "115200", "ping", "--count", &count, "--json"]);
@@ -295,12 +341,14 @@ pub fn run(args: &Args) -> Result<()> {
             _ => {
                 let port = free_port()?;
                 let _b = bridge.start(&pty, port, &scratch)?;
-                figures(&client_json(
-                    Command::new("python3")
-                        .arg(&python)
-                        .arg(format!("127.0.0.1:{port}"))
-                        .args(["--count", &count]),
-                )?)
+                let mut cmd = Command::new("python3");
+                cmd.arg(&python)
+                    .arg(format!("127.0.0.1:{port}"))
+                    .args(["--count", &count]);
+                if matches!(bridge, Bridge::Ser2netTls) {
+                    cmd.arg("--tls-ca").arg(&cert);
+                }
+                figures(&client_json(&mut cmd)?)
             }
         };
         rows.push(json!({
