@@ -747,8 +747,6 @@ impl Rover {
         };
         let mut busy_since: Option<Instant> = None;
         let mut attempts = 0u32;
-        // Karn's rule: no round trip is measured right after a timeout.
-        let mut after_timeout = false;
         loop {
             self.settle_reset()?;
             let mut tries = 0u32;
@@ -768,7 +766,6 @@ impl Rover {
                     Some(answer) => break (answer, sent),
                     None => {
                         self.stats.timeouts += 1;
-                        after_timeout = true;
                         if let Some(rto) = &mut self.rto {
                             rto.on_timeout();
                         }
@@ -784,10 +781,9 @@ impl Rover {
                 }
             };
             let latency = answer.at.saturating_duration_since(sent);
-            if let Some(rto) = self.rto.as_mut().filter(|_| !after_timeout) {
+            if let Some(rto) = &mut self.rto {
                 rto.on_round_trip(latency);
             }
-            after_timeout = false;
             self.stats.responses += 1;
             self.stats.latency.record(latency);
             if answer.code == ResponseCode::Busy {

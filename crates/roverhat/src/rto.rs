@@ -18,9 +18,9 @@
 //! - before the first round trip it is [`RtoConfig::initial`] (generous);
 //! - an attempt that times out doubles the timeout (up to the cap) until a
 //!   round trip is measured again;
-//! - the round trip of an attempt that follows a timed-out one is not
-//!   measured (Karn's rule): its answer may be the late answer to the
-//!   attempt before.
+//! - the first answer after a timeout is not measured (Karn's rule): it may
+//!   be the late answer to the attempt that timed out, which asked the same
+//!   command id, and would make the round trip look short.
 //!
 //! `G` ([`RtoConfig::slack`], 100 ms by default) is the least margin kept
 //! above the smoothed round trip. On a quiet link the deviation shrinks to
@@ -43,6 +43,8 @@
 //! let t = rto.timeout();
 //! assert!(t >= Duration::from_millis(136) && t < Duration::from_millis(140), "{t:?}");
 //! rto.on_timeout();
+//! assert_eq!(rto.timeout(), 2 * t);
+//! rto.on_round_trip(Duration::from_millis(1)); // maybe the late answer: skipped
 //! assert_eq!(rto.timeout(), 2 * t);
 //! ```
 
@@ -130,6 +132,8 @@ pub struct RtoEstimator {
     smoothed: Option<(Duration, Duration)>,
     /// The timeout now, backoff included.
     timeout: Duration,
+    /// An attempt timed out and no answer was taken since (Karn's rule).
+    after_timeout: bool,
 }
 
 impl RtoEstimator {
@@ -139,6 +143,7 @@ impl RtoEstimator {
         RtoEstimator {
             timeout: config.clamp(config.initial),
             smoothed: None,
+            after_timeout: false,
             config,
         }
     }
@@ -167,9 +172,13 @@ impl RtoEstimator {
         self.smoothed.map(|(_, v)| v)
     }
 
-    /// Takes the round trip of an answered attempt that did not follow a
-    /// timed-out one (Karn's rule: the caller skips those).
+    /// Takes the round trip of an answered attempt. The first answer after
+    /// a timeout is not measured (Karn's rule): the timeout stays where the
+    /// backoff left it until the next answer.
     pub fn on_round_trip(&mut self, rtt: Duration) {
+        if std::mem::take(&mut self.after_timeout) {
+            return;
+        }
         let (srtt, rttvar) = match self.smoothed {
             None => (rtt, rtt / 2),
             Some((srtt, rttvar)) => {
@@ -189,6 +198,7 @@ impl RtoEstimator {
     /// to [`RtoConfig::max`].
     pub fn on_timeout(&mut self) {
         self.timeout = self.config.clamp(self.timeout.saturating_mul(2));
+        self.after_timeout = true;
     }
 }
 
@@ -276,7 +286,11 @@ mod tests {
             rto.on_timeout();
         }
         assert_eq!(rto.timeout(), ms(1000));
-        // One measured round trip brings it back to the estimate.
+        // The first answer after a timeout may be the late one: not measured.
+        rto.on_round_trip(Duration::from_micros(10));
+        assert_eq!(rto.timeout(), ms(1000));
+        assert_eq!(rto.srtt(), Some(ms(6)));
+        // The next brings the timeout back to the estimate.
         rto.on_round_trip(ms(6));
         assert!(rto.timeout() < ms(110), "{:?}", rto.timeout());
     }
@@ -303,6 +317,7 @@ mod tests {
         rto.on_round_trip(Duration::MAX);
         rto.on_round_trip(Duration::MAX);
         rto.on_timeout();
+        rto.on_round_trip(Duration::ZERO);
         assert_eq!(rto.timeout(), ms(100));
     }
 }
