@@ -463,7 +463,7 @@ fn sdk_follows_a_slow_relay_and_an_explicit_timeout_holds() {
     assert!(srtt >= hold, "{srtt:?}");
     let t = rover.attempt_timeout();
     assert!(
-        t > srtt + Duration::from_millis(90) && t < Duration::from_millis(400),
+        t > srtt + Duration::from_millis(190) && t < Duration::from_millis(500),
         "{t:?}"
     );
     drop(rover);

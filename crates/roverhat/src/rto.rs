@@ -22,7 +22,8 @@
 //!   be the late answer to the attempt that timed out, which asked the same
 //!   command id, and would make the round trip look short.
 //!
-//! `G` ([`RtoConfig::slack`], 100 ms by default) is the least margin kept
+//! `G` ([`RtoConfig::slack`], 200 ms by default, the least retransmission
+//! timeout of Linux's own TCP) is the least margin kept
 //! above the smoothed round trip. On a quiet link the deviation shrinks to
 //! almost nothing, and a timeout that close to the mean would lose every
 //! answer that one stall holds up: a busy Pi or host descheduling the
@@ -41,7 +42,7 @@
 //!     rto.on_round_trip(Duration::from_millis(36));
 //! }
 //! let t = rto.timeout();
-//! assert!(t >= Duration::from_millis(136) && t < Duration::from_millis(140), "{t:?}");
+//! assert!(t >= Duration::from_millis(236) && t < Duration::from_millis(240), "{t:?}");
 //! rto.on_timeout();
 //! assert_eq!(rto.timeout(), 2 * t);
 //! rto.on_round_trip(Duration::from_millis(1)); // maybe the late answer: skipped
@@ -71,7 +72,7 @@ pub struct RtoConfig {
     /// link is reported within a few seconds even by a command sent three
     /// times).
     pub max: Duration,
-    /// The least margin above the smoothed round trip (`G`, default 100 ms).
+    /// The least margin above the smoothed round trip (`G`, default 200 ms).
     pub slack: Duration,
 }
 
@@ -81,7 +82,7 @@ impl Default for RtoConfig {
             initial: Duration::from_secs(1),
             min: WIRE_ROUND_TRIP,
             max: Duration::from_secs(1),
-            slack: Duration::from_millis(100),
+            slack: Duration::from_millis(200),
         }
     }
 }
@@ -233,8 +234,11 @@ mod tests {
         rto.on_round_trip(ms(100));
         assert_eq!(rto.srtt(), Some(ms(100)));
         assert_eq!(rto.rttvar(), Some(ms(50)));
-        // 100 + max(100, 4 * 50)
+        // 100 + max(200, 4 * 50)
         assert_eq!(rto.timeout(), ms(300));
+        rto.on_round_trip(ms(300));
+        // RTTVAR = 3/4 * 50 + 1/4 * 200 = 87.5; SRTT = 7/8 * 100 + 1/8 * 300 = 125.
+        assert_eq!(rto.timeout(), ms(475));
     }
 
     #[test]
@@ -245,6 +249,7 @@ mod tests {
         // RTTVAR = 3/4 * 40 + 1/4 * |80 - 160| = 50; SRTT = 7/8 * 80 + 1/8 * 160 = 90.
         assert_eq!(rto.rttvar(), Some(ms(50)));
         assert_eq!(rto.srtt(), Some(ms(90)));
+        // 90 + max(200, 4 * 50)
         assert_eq!(rto.timeout(), ms(290));
     }
 
@@ -256,7 +261,7 @@ mod tests {
         }
         assert_eq!(rto.srtt(), Some(ms(6)));
         let t = rto.timeout();
-        assert!(t >= ms(106) && t < ms(107), "{t:?}");
+        assert!(t >= ms(206) && t < ms(207), "{t:?}");
     }
 
     #[test]
@@ -292,7 +297,7 @@ mod tests {
         assert_eq!(rto.srtt(), Some(ms(6)));
         // The next brings the timeout back to the estimate.
         rto.on_round_trip(ms(6));
-        assert!(rto.timeout() < ms(110), "{:?}", rto.timeout());
+        assert!(rto.timeout() < ms(210), "{:?}", rto.timeout());
     }
 
     #[test]
@@ -306,7 +311,7 @@ mod tests {
             rto.on_round_trip(ms(36));
         }
         let t = rto.timeout();
-        assert!(t > ms(135) && t < ms(140), "{t:?}");
+        assert!(t > ms(235) && t < ms(240), "{t:?}");
     }
 
     #[test]
