@@ -375,6 +375,10 @@ pub fn run(args: &Args) -> Result<()> {
         "count": args.count,
         "wire_limit_per_s": WIRE_LIMIT_PER_S,
         "cores": std::thread::available_parallelism().map_or(0, |n| n.get()),
+        // Other work on the machine slows the paced twin and the bridges.
+        "load_average": std::fs::read_to_string("/proc/loadavg")
+            .ok()
+            .and_then(|l| l.split_whitespace().next().map(String::from)),
         "versions": versions,
         "rows": rows,
     });
@@ -405,9 +409,13 @@ fn first_line(cmd: &mut Command, containing: &str) -> Value {
 fn markdown(report: &Value) -> String {
     let mut t = format!(
         "{} NOPs a client through each bridge in front of the paced twin \
-         (`rover sim --baud 115200 --pty-link`), loopback; wire limit {} commands/s (D23).\n\n\
+         (`rover sim --baud 115200 --pty-link`), loopback, {} build, load average {}; \
+         wire limit {} commands/s (D23).\n\n\
          | bridge | `rover ping` (SDK) | Python socket client |\n|---|---|---|\n",
-        report["count"], report["wire_limit_per_s"]
+        report["count"],
+        report["build"].as_str().unwrap_or("?"),
+        report["load_average"].as_str().unwrap_or("?"),
+        report["wire_limit_per_s"]
     );
     for row in report["rows"].as_array().into_iter().flatten() {
         t.push_str(&format!(
