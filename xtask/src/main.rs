@@ -13,6 +13,7 @@ mod ci;
 mod fleet;
 mod footprint;
 mod fuzz;
+mod network;
 mod qemu;
 mod tidy;
 mod util;
@@ -39,6 +40,9 @@ enum Task {
     Footprint(footprint::Args),
     /// Every cargo-fuzz target for a short time (nightly, cargo-fuzz).
     Fuzz(fuzz::Args),
+    /// `rover ping` and a Python socket client through socat and ser2net
+    /// (target/bench/network.json and a Markdown table).
+    BenchNetwork(network::Args),
     /// The fault campaigns and their counts.
     Campaigns(campaigns::Args),
     /// Checks that docs and code agree (decision ids, command grammar).
@@ -63,6 +67,7 @@ fn main() -> anyhow::Result<()> {
         Task::Footprint(args) => footprint::run(&args).map(|_| ()),
         Task::Fuzz(args) => fuzz::run(&args),
         Task::Campaigns(args) => campaigns::run(&args),
+        Task::BenchNetwork(args) => network::run(&args),
         Task::Tidy => tidy::run(),
         Task::Qemu(args) => qemu::run(&args),
         Task::QemuTest(args) => qemu::test(&args),

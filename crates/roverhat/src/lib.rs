@@ -71,6 +71,7 @@ pub mod deadman;
 mod error;
 mod pairer;
 pub mod reading;
+pub mod rto;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod stats;
@@ -102,3 +103,8 @@ pub use transport::Transport;
 #[cfg(doctest)]
 #[doc = include_str!("../../../docs/user-guide.md")]
 pub struct UserGuide;
+
+/// The SDK examples of `docs/network.md`, compiled as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../../../docs/network.md")]
+pub struct NetworkGuide;

@@ -16,6 +16,7 @@ mod cli;
 mod device;
 mod drive;
 mod fleet;
+mod network;
 mod qemu;
 mod session;
 mod sim;

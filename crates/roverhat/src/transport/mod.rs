@@ -7,6 +7,7 @@
 //!
 //! - [`serial`]: a serial port (the Pi's UART, a USB adapter), 115200 8N1;
 //! - [`tcp`]: a TCP connection, such as the simulator's `rover sim --tcp ADDR`;
+//! - `tls` (cargo feature `tls`): TLS over TCP, for ser2net's TLS accepter;
 //! - [`memory`]: an in-memory pair of ends, for tests and in-process devices.
 //!
 //! # Implementing a transport
@@ -40,10 +41,14 @@ use std::time::Instant;
 pub mod memory;
 pub mod serial;
 pub mod tcp;
+#[cfg(feature = "tls")]
+pub mod tls;
 
 pub use memory::MemoryTransport;
 pub use serial::{SerialBuilder, SerialTransport};
 pub use tcp::{TcpBuilder, TcpTransport};
+#[cfg(feature = "tls")]
+pub use tls::{TlsBuilder, TlsTransport};
 
 /// A bidirectional byte stream to a RoverHat's UART (or something that
 /// speaks like one).
@@ -75,6 +80,15 @@ pub trait Transport: Send {
     fn describe(&self) -> String {
         String::from("byte stream")
     }
+
+    /// `Some` when the link's round trip is not known in advance (a network
+    /// hop before the UART) and the client should time each attempt from
+    /// the round trips it measures ([`rto`](crate::rto)) rather than use
+    /// its fixed [`Config::timeout`](crate::Config::timeout). `None` (the
+    /// default) for a serial port or an in-process device.
+    fn adaptive_timeout(&self) -> Option<crate::rto::RtoConfig> {
+        None
+    }
 }
 
 impl<T: Transport + ?Sized> Transport for Box<T> {
@@ -90,6 +104,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
     fn describe(&self) -> String {
         (**self).describe()
     }
+    fn adaptive_timeout(&self) -> Option<crate::rto::RtoConfig> {
+        (**self).adaptive_timeout()
+    }
 }
 
 impl<T: Transport + ?Sized> Transport for &mut T {
@@ -104,6 +121,9 @@ impl<T: Transport + ?Sized> Transport for &mut T {
     }
     fn describe(&self) -> String {
         (**self).describe()
+    }
+    fn adaptive_timeout(&self) -> Option<crate::rto::RtoConfig> {
+        (**self).adaptive_timeout()
     }
 }
 
