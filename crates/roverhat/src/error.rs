@@ -99,10 +99,12 @@ pub enum Error {
         port: String,
     },
     /// Another program holds the port.
-    #[error("{port} is in use by another program")]
+    #[error("{port} is in use by another program{}", holder.as_ref().map(|h| format!(": {h}")).unwrap_or_default())]
     PortBusy {
         /// The port.
         port: String,
+        /// The program that holds it ("pid 1234 (screen)"), when known.
+        holder: Option<String>,
     },
     /// A TCP connection could not be made.
     #[error("cannot connect to {addr}: {source}")]

@@ -12,6 +12,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod busy;
 mod cli;
 mod device;
 mod drive;

@@ -38,6 +38,7 @@ use std::collections::VecDeque;
 use std::io;
 use std::time::Instant;
 
+mod busy;
 pub mod memory;
 pub mod serial;
 pub mod tcp;

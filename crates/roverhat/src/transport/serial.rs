@@ -64,6 +64,18 @@ impl SerialBuilder {
     /// [`Error::PermissionDenied`], [`Error::PortNotFound`],
     /// [`Error::PortBusy`] or [`Error::Io`].
     pub fn open(self) -> Result<SerialTransport, Error> {
+        match super::busy::probe(&self.path) {
+            super::busy::Probe::Missing => {
+                return Err(Error::PortNotFound { port: self.path });
+            }
+            super::busy::Probe::Busy(holder) => {
+                return Err(Error::PortBusy {
+                    port: self.path,
+                    holder,
+                });
+            }
+            super::busy::Probe::Free => {}
+        }
         let port = serialport::new(&self.path, self.baud)
             .data_bits(DataBits::Eight)
             .parity(Parity::None)
@@ -84,13 +96,21 @@ fn open_error(path: &str, e: serialport::Error) -> Error {
     let port = path.to_owned();
     let busy = e.description.to_ascii_lowercase().contains("busy");
     match e.kind {
+        // serialport says "no device" for EBUSY and a failed lock too.
+        serialport::ErrorKind::NoDevice if std::path::Path::new(path).exists() => Error::PortBusy {
+            holder: super::busy::holder(path),
+            port,
+        },
         serialport::ErrorKind::NoDevice => Error::PortNotFound { port },
         serialport::ErrorKind::Io(io::ErrorKind::NotFound) => Error::PortNotFound { port },
         serialport::ErrorKind::Io(io::ErrorKind::PermissionDenied) => Error::PermissionDenied {
             port,
             source: io::Error::new(io::ErrorKind::PermissionDenied, e.description),
         },
-        _ if busy => Error::PortBusy { port },
+        _ if busy => Error::PortBusy {
+            holder: super::busy::holder(path),
+            port,
+        },
         serialport::ErrorKind::Io(kind) => Error::Io {
             link: port,
             source: io::Error::new(kind, e.description),
