@@ -436,6 +436,8 @@ pub struct Rover {
     stats: LinkStats,
     reset: Option<PendingReset>,
     telemetry_wanted: bool,
+    /// Sees every attempt, answer and reading (`observe`).
+    pub(crate) observer: Option<Box<dyn crate::observe::Observer>>,
 }
 
 impl std::fmt::Debug for Rover {
@@ -477,6 +479,7 @@ impl Rover {
             stats: LinkStats::default(),
             reset: None,
             telemetry_wanted: false,
+            observer: None,
         }
     }
 
@@ -715,12 +718,7 @@ impl Rover {
                 }
                 self.stats.commands_sent += 1;
                 let sent = Instant::now();
-                let got = self.backend.attempt(
-                    id,
-                    &mailbox,
-                    sent + self.config.timeout,
-                    &mut self.stats,
-                )?;
+                let got = self.observed_attempt(id, &mailbox, attempts, sent)?;
                 match got {
                     Some(answer) => break (answer, sent),
                     None => {
@@ -770,12 +768,16 @@ impl Rover {
             return match answer.code {
                 ResponseCode::Success => {
                     self.after_success(id, &mailbox, answer.at);
+                    let reading = answer.sensors.map(|s| Reading {
+                        at: answer.at,
+                        ..Reading::new(s, Source::Uart)
+                    });
+                    if let Some(r) = &reading {
+                        self.observe_reading(r);
+                    }
                     Ok(Reply {
                         command: id,
-                        reading: answer.sensors.map(|s| Reading {
-                            at: answer.at,
-                            ..Reading::new(s, Source::Uart)
-                        }),
+                        reading,
                         latency,
                         attempts,
                     })
@@ -789,6 +791,42 @@ impl Rover {
                 }),
             };
         }
+    }
+
+    /// One attempt sent at `sent`, shown to the observer before and after.
+    fn observed_attempt(
+        &mut self,
+        id: CommandId,
+        mailbox: &Mailbox,
+        attempt: u32,
+        sent: Instant,
+    ) -> Result<Option<Answer>, Error> {
+        use crate::observe::{AnswerEvent, CommandEvent};
+        if let Some(o) = &mut self.observer {
+            o.command(&CommandEvent {
+                id,
+                mailbox,
+                attempt,
+                at: sent,
+                time: std::time::SystemTime::now(),
+            });
+        }
+        let got = self
+            .backend
+            .attempt(id, mailbox, sent + self.config.timeout, &mut self.stats);
+        if let (Some(o), Ok(answer)) = (&mut self.observer, &got) {
+            o.answer(&AnswerEvent {
+                id,
+                code: answer.as_ref().map(|a| a.code),
+                attempt,
+                latency: answer
+                    .as_ref()
+                    .map_or_else(|| sent.elapsed(), |a| a.at.saturating_duration_since(sent)),
+                time: std::time::SystemTime::now(),
+                stats: &self.stats,
+            });
+        }
+        got
     }
 
     fn after_success(&mut self, id: CommandId, mailbox: &Mailbox, at: Instant) {
@@ -822,15 +860,12 @@ impl Rover {
         self.reset = None;
         let give_up = due + self.config.boot_grace;
         let mailbox = Command::Nop.encode_mailbox();
+        let mut tries = 0;
         loop {
             self.stats.commands_sent += 1;
+            tries += 1;
             let sent = Instant::now();
-            let got = self.backend.attempt(
-                CommandId::Nop,
-                &mailbox,
-                sent + self.config.timeout,
-                &mut self.stats,
-            )?;
+            let got = self.observed_attempt(CommandId::Nop, &mailbox, tries, sent)?;
             if let Some(a) = got {
                 self.stats.responses += 1;
                 self.stats

@@ -82,7 +82,10 @@ pub mod ble;
 pub mod client;
 pub mod deadman;
 mod error;
+pub mod observe;
 pub mod reading;
+#[cfg(feature = "mcap")]
+pub mod record;
 pub mod sim;
 pub mod stats;
 pub mod telemetry;

@@ -226,7 +226,9 @@ impl Rover {
             return Ok(None);
         };
         self.stats_mut().telemetry_readings += 1;
-        Ok(Some(ble_reading(index, raw, at)))
+        let reading = ble_reading(index, raw, at);
+        self.observe_reading(&reading);
+        Ok(Some(reading))
     }
 }
 
@@ -273,7 +275,11 @@ impl TelemetryStream<'_> {
         let start = Instant::now();
         let deadline = start + self.max_wait;
         match self.rover.next_ble_pair(deadline)? {
-            Some((index, raw, at)) => Ok(ble_reading(index, raw, at)),
+            Some((index, raw, at)) => {
+                let reading = ble_reading(index, raw, at);
+                self.rover.observe_reading(&reading);
+                Ok(reading)
+            }
             None => Err(Error::NoTelemetry {
                 waited: start.elapsed(),
             }),
