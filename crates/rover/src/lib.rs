@@ -62,6 +62,7 @@ use clap::{Parser, Subcommand};
 
 #[cfg(feature = "ble")]
 pub mod ble;
+pub mod cmd;
 pub mod dashboard;
 pub mod demo;
 pub mod device;
@@ -328,6 +329,12 @@ pub enum TopCommand {
     Send(vocab::CommandWords),
     /// Show telemetry live: a table, JSON Lines or CSV
     Watch(watch::WatchArgs),
+    /// Record a run to an MCAP file (commands, answers, readings; ground truth over --sim)
+    Record(cmd::record::RecordArgs),
+    /// Print a recorded run (MCAP) as `watch` prints a live one
+    Replay(cmd::replay::ReplayArgs),
+    /// Draw a recorded run (MCAP) as one picture, SVG or PNG
+    Plot(cmd::plot::PlotArgs),
     /// Measure round-trip latency and commands per second with NOPs
     Ping(ping::PingArgs),
     /// List serial ports, with USB details where available
@@ -409,6 +416,9 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
             Err(e) => con.fail(&Failure::Usage(e.to_string())),
         },
         TopCommand::Watch(args) => watch::run(args, link, json, con),
+        TopCommand::Record(args) => cmd::record::run(args, link, json, con),
+        TopCommand::Replay(args) => cmd::replay::run(args, json, con),
+        TopCommand::Plot(args) => cmd::plot::run(args, con),
         TopCommand::Ping(args) => ping::run(args, link, json, con),
         TopCommand::Ports => ports::run(json, con),
         TopCommand::Sim(args) => sim::serve(args, link, con),

@@ -122,7 +122,11 @@ pub fn serve(args: &SimPassthrough, link: &LinkArgs, con: &mut Console<'_>) -> E
              --port names a port to talk to",
         )));
     }
-    let sim = match sim_args(link, &args.args) {
+    let (record, rest) = match crate::cmd::sim_record::take_record_flag(&args.args) {
+        Ok(x) => x,
+        Err(f) => return con.fail(&f),
+    };
+    let sim = match sim_args(link, &rest) {
         Ok(s) => s,
         Err(e) => {
             let text = e.render().to_string();
@@ -135,6 +139,9 @@ pub fn serve(args: &SimPassthrough, link: &LinkArgs, con: &mut Console<'_>) -> E
             };
         }
     };
+    if let Some(path) = &record {
+        return crate::cmd::sim_record::serve(&sim, path, con);
+    }
     let shutdown = match roverhat_sim::signal::Shutdown::install() {
         Ok(s) => s,
         Err(e) => {

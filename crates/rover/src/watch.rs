@@ -79,7 +79,8 @@ pub fn parse_rate(text: &str) -> Result<f64, String> {
 /// The CSV header, also the order of the table's columns.
 pub const CSV_HEADER: &str = "seq,t_s,accel_x_mg,accel_y_mg,accel_z_mg,gyro_x_mdps,gyro_y_mdps,gyro_z_mdps,tof_mm,motor1_current_a,motor2_current_a,motor3_current_a,motor4_current_a";
 
-const TABLE_HEADER: &str = "    seq     t(s)  ax(mg)  ay(mg)  az(mg)  gx(dps)  gy(dps)  gz(dps)  tof(mm)  I1(A)   I2(A)   I3(A)   I4(A)";
+/// The table header, with units.
+pub const TABLE_HEADER: &str = "    seq     t(s)  ax(mg)  ay(mg)  az(mg)  gx(dps)  gy(dps)  gz(dps)  tof(mm)  I1(A)   I2(A)   I3(A)   I4(A)";
 
 /// One reading as a CSV row (no newline).
 #[must_use]

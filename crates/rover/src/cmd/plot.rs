@@ -1,0 +1,839 @@
+//! `rover plot`: one picture of a recorded run, as SVG or PNG.
+//!
+//! Six panels over the run's time (seconds from its first message):
+//! acceleration (m/s^2), angular rate (rad/s), the TOF distance (m), the
+//! four motor currents (A) with the full scale of each CSA gain marked
+//! (D16; the gains of the last Set Motor CSA Gains in the file, else the
+//! default), the throttles commanded (percent, from `/roverhat/command`;
+//! the twin's own on a `rover sim --record` file), and the path the rover
+//! took when the file has the twin's ground truth. A panel with nothing to
+//! show says so.
+//!
+//! The format follows the file name: `.svg`, or `.png`. SVG needs no font
+//! (the viewer draws the text). PNG text is drawn from a TrueType or
+//! OpenType font found on the system at run time: the file named by
+//! `ROVER_FONT`, else the first sans-serif font under the usual font
+//! folders. With none, `plot` writes an SVG beside the PNG asked for and
+//! says so. No font ships with `rover`.
+//!
+//! Exit status: 0 when the picture is written (or its SVG stand-in), 2
+//! when the input is not a recording or the output cannot be written.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use ab_glyph::{Font, FontVec, PxScale, ScaleFont};
+use clap::Args;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters_backend::text_anchor::{HPos, VPos};
+use plotters_backend::{BackendColor, BackendCoord, BackendTextStyle, DrawingErrorKind};
+use roverhat::record::{Event, Recording};
+use roverhat::{Command, CsaGain, Timeout};
+
+use crate::{Console, Exit, Failure};
+
+/// Arguments of `rover plot`.
+#[derive(Debug, Clone, Args)]
+pub struct PlotArgs {
+    /// The MCAP file (from `rover record`, `demo --record` or `sim --record`)
+    #[arg(value_name = "FILE.mcap")]
+    pub file: PathBuf,
+
+    /// The picture to write: FILE.svg or FILE.png
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
+    pub out: PathBuf,
+
+    /// Size in pixels, COLSxROWS
+    #[arg(long, value_name = "WxH", default_value = "1600x1200", value_parser = parse_size)]
+    pub size: (u32, u32),
+}
+
+/// Parses `--size`: `WxH`, each 200..=8000.
+///
+/// # Errors
+/// A message naming the form.
+pub fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("'{text}' is not a size WxH with each side in 200..=8000, e.g. 1600x1200");
+    let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.parse().map_err(|_| bad())?;
+    let h: u32 = h.parse().map_err(|_| bad())?;
+    if (200..=8000).contains(&w) && (200..=8000).contains(&h) {
+        Ok((w, h))
+    } else {
+        Err(bad())
+    }
+}
+
+/// What the picture shows, taken out of a recording.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlotData {
+    /// Reading times, s.
+    pub t: Vec<f64>,
+    /// Acceleration X, Y, Z, m/s^2.
+    pub accel: [Vec<f64>; 3],
+    /// Angular rate X, Y, Z, rad/s.
+    pub gyro: [Vec<f64>; 3],
+    /// TOF distance, (t, m), readings with MODI on only.
+    pub tof: Vec<(f64, f64)>,
+    /// Motor 1..=4 currents, A.
+    pub currents: [Vec<f64>; 4],
+    /// Full scale of each motor's CSA gain, A.
+    pub full_scale_a: [f64; 4],
+    /// Throttles per motor as steps (t, percent).
+    pub throttles: [Vec<(f64, f64)>; 4],
+    /// The true path (x, y), m.
+    pub path: Vec<(f64, f64)>,
+    /// Length of the run, s.
+    pub span_s: f64,
+}
+
+fn set(throttles: &mut [Vec<(f64, f64)>; 4], t: f64, motor: usize, value: f64) {
+    if let Some(steps) = throttles.get_mut(motor) {
+        let last = steps.last().map_or(0.0, |p| p.1);
+        steps.push((t, last));
+        steps.push((t, value));
+    }
+}
+
+impl PlotData {
+    /// The series of `run`.
+    #[must_use]
+    pub fn from_recording(run: &Recording) -> PlotData {
+        let first = run.span_ns().map_or(0, |(f, _)| f);
+        let secs = |ns: u64| ns.saturating_sub(first) as f64 / 1e9;
+        let mut d = PlotData {
+            full_scale_a: [f64::from(CsaGain::G2.full_scale_amps()); 4],
+            throttles: Default::default(),
+            span_s: run.span_ns().map_or(0.0, |(f, l)| (l - f) as f64 / 1e9),
+            ..PlotData::default()
+        };
+        for s in &mut d.throttles {
+            s.push((0.0, 0.0));
+        }
+        let mut commanded = false;
+        let mut twin_throttles: [Vec<(f64, f64)>; 4] = Default::default();
+        for e in run.entries() {
+            let t = secs(e.log_time_ns);
+            match &e.event {
+                Event::Reading { reading, .. } => {
+                    d.t.push(t);
+                    for (s, v) in d.accel.iter_mut().zip(reading.accel_mps2()) {
+                        s.push(f64::from(v));
+                    }
+                    for (s, v) in d.gyro.iter_mut().zip(reading.gyro_rad_s()) {
+                        s.push(f64::from(v));
+                    }
+                    if let Some(m) = reading.tof_m() {
+                        d.tof.push((t, f64::from(m)));
+                    }
+                    for (s, v) in d.currents.iter_mut().zip(reading.currents_a()) {
+                        s.push(f64::from(v));
+                    }
+                }
+                Event::Command {
+                    id,
+                    mailbox,
+                    attempt: 1,
+                } => {
+                    let Ok(c) = Command::decode(*id, mailbox) else {
+                        continue;
+                    };
+                    commanded = true;
+                    let th = &mut d.throttles;
+                    match c {
+                        Command::SetMotor1(x) => set(th, t, 0, f64::from(x.get())),
+                        Command::SetMotor2(x) => set(th, t, 1, f64::from(x.get())),
+                        Command::SetMotor3(x) => set(th, t, 2, f64::from(x.get())),
+                        Command::SetMotor4(x) => set(th, t, 3, f64::from(x.get())),
+                        Command::SetMotors12(x) => {
+                            for (i, x) in x.iter().enumerate() {
+                                set(th, t, i, f64::from(x.get()));
+                            }
+                        }
+                        Command::SetMotors34(x) => {
+                            for (i, x) in x.iter().enumerate() {
+                                set(th, t, i + 2, f64::from(x.get()));
+                            }
+                        }
+                        Command::SetAll(x) => {
+                            for (i, x) in x.iter().enumerate() {
+                                set(th, t, i, f64::from(x.get()));
+                            }
+                        }
+                        Command::SetAllFinite(m) => {
+                            for (i, m) in m.iter().enumerate() {
+                                if m.timeout != Timeout::Unchanged {
+                                    set(th, t, i, f64::from(m.throttle.get()));
+                                }
+                            }
+                        }
+                        Command::KillAll => {
+                            for i in 0..4 {
+                                set(th, t, i, 0.0);
+                            }
+                        }
+                        Command::SetCsaGains(g) => {
+                            d.full_scale_a = g.map(|g| f64::from(g.full_scale_amps()));
+                        }
+                        _ => {}
+                    }
+                }
+                Event::Twin(tw) => {
+                    d.path.push((tw.x_m, tw.y_m));
+                    for (i, v) in tw.throttles.iter().enumerate() {
+                        set(&mut twin_throttles, t, i, f64::from(*v));
+                    }
+                }
+                _ => {}
+            }
+        }
+        if !commanded && twin_throttles.iter().any(|s| !s.is_empty()) {
+            d.throttles = twin_throttles;
+        }
+        for s in &mut d.throttles {
+            let last = s.last().map_or(0.0, |p| p.1);
+            s.push((d.span_s, last));
+        }
+        d
+    }
+}
+
+/// Which picture format a file name asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// `.svg`.
+    Svg,
+    /// `.png`.
+    Png,
+}
+
+/// The format of `path` from its extension.
+///
+/// # Errors
+/// A usage message for any other extension.
+pub fn format_of(path: &Path) -> Result<Format, Failure> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
+        Some("svg") => Ok(Format::Svg),
+        Some("png") => Ok(Format::Png),
+        _ => Err(Failure::Usage(format!(
+            "{}: give a file name ending in .svg or .png",
+            path.display()
+        ))),
+    }
+}
+
+// ---- drawing -----------------------------------------------------------
+
+const AXIS_COLORS: [RGBColor; 3] = [RGBColor(214, 39, 40), RGBColor(44, 160, 44), BLUE];
+const MOTOR_COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
+const FONT: &str = "sans-serif";
+
+fn range(values: impl Iterator<Item = f64>) -> Range<f64> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return -1.0..1.0;
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-3);
+    (lo - pad)..(hi + pad)
+}
+
+type Series<'a> = (String, RGBColor, Vec<(f64, f64)>);
+
+fn panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    caption: &str,
+    x: Range<f64>,
+    series: &[Series<'_>],
+    y_extra: &[f64],
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let points = series.iter().flat_map(|s| s.2.iter().map(|p| p.1));
+    let y = range(points.chain(y_extra.iter().copied()));
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 22))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x, y)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .light_line_style(WHITE.mix(0.0))
+        .label_style((FONT, 14))
+        .draw()
+        .map_err(e)?;
+    if series.iter().all(|s| s.2.is_empty()) {
+        area.draw(&Text::new(
+            "no data in this recording",
+            (area.dim_in_pixel().0 as i32 / 3, area.dim_in_pixel().1 as i32 / 2),
+            (FONT, 18),
+        ))
+        .map_err(e)?;
+        return Ok(());
+    }
+    for (label, color, points) in series {
+        let color = *color;
+        chart
+            .draw_series(LineSeries::new(points.iter().copied(), color.stroke_width(2)))
+            .map_err(e)?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font((FONT, 14))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+fn path_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, d: &PlotData) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    if d.path.is_empty() {
+        let mut chart = ChartBuilder::on(area)
+            .caption("path (m), ground truth", (FONT, 22))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..3.0, 0.0..2.0)
+            .map_err(e)?;
+        chart.configure_mesh().draw().map_err(e)?;
+        area.draw(&Text::new(
+            "no ground truth: not a run on the twin",
+            (area.dim_in_pixel().0 as i32 / 5, area.dim_in_pixel().1 as i32 / 2),
+            (FONT, 18),
+        ))
+        .map_err(e)?;
+        return Ok(());
+    }
+    // The default arena is 3 m x 2 m; show at least that.
+    let xs = range(d.path.iter().map(|p| p.0).chain([0.0, 3.0]));
+    let ys = range(d.path.iter().map(|p| p.1).chain([0.0, 2.0]));
+    let mut chart = ChartBuilder::on(area)
+        .caption("path (m), ground truth", (FONT, 22))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(xs, ys)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .light_line_style(WHITE.mix(0.0))
+        .label_style((FONT, 14))
+        .draw()
+        .map_err(e)?;
+    let color = MOTOR_COLORS[0];
+    chart
+        .draw_series(LineSeries::new(d.path.iter().copied(), color.stroke_width(2)))
+        .map_err(e)?
+        .label("path")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    if let (Some(a), Some(b)) = (d.path.first(), d.path.last()) {
+        chart
+            .draw_series([
+                Circle::new(*a, 6, GREEN.filled()),
+                Circle::new(*b, 6, RED.filled()),
+            ])
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font((FONT, 14))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+fn zip_t(t: &[f64], v: &[f64]) -> Vec<(f64, f64)> {
+    t.iter().copied().zip(v.iter().copied()).collect()
+}
+
+/// Draws the whole picture on `root`.
+///
+/// # Errors
+/// The drawing backend's error, as text.
+pub fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &PlotData) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let root = root
+        .titled(
+            &format!("roverhat run, {:.1} s, {} readings", d.span_s, d.t.len()),
+            (FONT, 28),
+        )
+        .map_err(e)?;
+    let panels = root.split_evenly((3, 2));
+    let x = 0.0..d.span_s.max(0.1);
+    let axes = |name: &str, v: &[Vec<f64>; 3]| -> Vec<Series<'static>> {
+        ["x", "y", "z"]
+            .iter()
+            .zip(v)
+            .zip(AXIS_COLORS)
+            .map(|((a, v), c)| (format!("{name} {a}"), c, zip_t(&d.t, v)))
+            .collect()
+    };
+    let mut it = panels.iter();
+    if let Some(a) = it.next() {
+        panel(a, "acceleration (m/s²)", x.clone(), &axes("accel", &d.accel), &[])?;
+    }
+    if let Some(a) = it.next() {
+        panel(a, "angular rate (rad/s)", x.clone(), &axes("gyro", &d.gyro), &[])?;
+    }
+    if let Some(a) = it.next() {
+        let tof = vec![(String::from("tof"), MOTOR_COLORS[3], d.tof.clone())];
+        panel(a, "TOF distance (m)", x.clone(), &tof, &[])?;
+    }
+    if let Some(a) = it.next() {
+        let mut s: Vec<Series<'_>> = d
+            .currents
+            .iter()
+            .zip(MOTOR_COLORS)
+            .enumerate()
+            .map(|(i, (v, c))| (format!("I{}", i + 1), c, zip_t(&d.t, v)))
+            .collect();
+        let fs = d.full_scale_a.iter().copied().fold(0.0, f64::max);
+        if !d.t.is_empty() {
+            let grey = RGBColor(120, 120, 120);
+            s.push((
+                format!("CSA full scale ±{fs} A"),
+                grey,
+                vec![(x.start, fs), (x.end, fs)],
+            ));
+            s.push((String::from("-full scale"), grey, vec![(x.start, -fs), (x.end, -fs)]));
+        }
+        panel(a, "motor currents (A)", x.clone(), &s, &[])?;
+    }
+    if let Some(a) = it.next() {
+        let s: Vec<Series<'_>> = d
+            .throttles
+            .iter()
+            .zip(MOTOR_COLORS)
+            .enumerate()
+            .map(|(i, (v, c))| (format!("M{}", i + 1), c, v.clone()))
+            .collect();
+        panel(a, "throttles (%)", x.clone(), &s, &[-100.0, 100.0])?;
+    }
+    if let Some(a) = it.next() {
+        path_panel(a, d)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// The picture as SVG text.
+///
+/// # Errors
+/// The drawing's error, as text.
+pub fn svg(d: &PlotData, size: (u32, u32)) -> Result<String, String> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
+        draw(&root, d)?;
+    }
+    Ok(out)
+}
+
+// ---- PNG: plotters' bitmap backend with text drawn from a system font ----
+
+/// Folders searched for a font, in order.
+pub const FONT_DIRS: [&str; 6] = [
+    "/usr/share/fonts",
+    "/usr/local/share/fonts",
+    "/usr/X11R6/lib/X11/fonts",
+    "/Library/Fonts",
+    "/System/Library/Fonts",
+    "C:\\Windows\\Fonts",
+];
+
+fn font_files(dir: &Path, depth: u32, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut entries: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() && depth > 0 {
+            font_files(&p, depth - 1, out);
+        } else if p
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("ttf") || e.eq_ignore_ascii_case("otf"))
+        {
+            out.push(p);
+        }
+    }
+}
+
+/// How well a font file name suits chart text: plain sans first.
+fn rank(path: &Path) -> u32 {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let mut r = 0;
+    for (word, cost) in [
+        ("bold", 4),
+        ("italic", 4),
+        ("oblique", 4),
+        ("mono", 2),
+        ("serif", 1),
+        ("condensed", 1),
+        ("light", 1),
+    ] {
+        if name.contains(word) && !(word == "serif" && name.contains("sans")) {
+            r += cost;
+        }
+    }
+    if !name.contains("sans") {
+        r += 1;
+    }
+    r
+}
+
+/// Finds a font: `ROVER_FONT`, else the best sans-serif file under
+/// [`FONT_DIRS`] (and the user's font folders) that parses. Returns the
+/// font and its path, or the places looked at.
+///
+/// # Errors
+/// What was searched, for the message.
+pub fn find_font() -> Result<(FontVec, PathBuf), String> {
+    if let Some(p) = std::env::var_os("ROVER_FONT") {
+        let p = PathBuf::from(p);
+        let bytes = std::fs::read(&p).map_err(|e| format!("ROVER_FONT={}: {e}", p.display()))?;
+        return FontVec::try_from_vec(bytes)
+            .map(|f| (f, p.clone()))
+            .map_err(|_| format!("ROVER_FONT={}: not a TrueType/OpenType font", p.display()));
+    }
+    let mut dirs: Vec<PathBuf> = FONT_DIRS.iter().map(PathBuf::from).collect();
+    if let Some(home) = std::env::var_os("HOME") {
+        let home = PathBuf::from(home);
+        dirs.push(home.join(".local/share/fonts"));
+        dirs.push(home.join(".fonts"));
+    }
+    let mut files = Vec::new();
+    for d in &dirs {
+        font_files(d, 4, &mut files);
+    }
+    files.sort_by_key(|p| rank(p));
+    for p in files {
+        if let Some(f) = std::fs::read(&p)
+            .ok()
+            .and_then(|b| FontVec::try_from_vec(b).ok())
+        {
+            return Ok((f, p));
+        }
+    }
+    let looked: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+    Err(format!(
+        "no TrueType or OpenType font found (looked in {}; set ROVER_FONT=FILE.ttf to name one)",
+        looked.join(", ")
+    ))
+}
+
+/// A drawing backend that draws text with `font` and everything else
+/// with plotters' bitmap backend.
+struct FontedBitmap<'a> {
+    inner: BitMapBackend<'a>,
+    font: &'a FontVec,
+}
+
+impl FontedBitmap<'_> {
+    fn metrics(&self, text: &str, size: f64) -> (f32, f32, f32) {
+        let scaled = self.font.as_scaled(PxScale::from(size as f32));
+        let mut width = 0.0;
+        let mut prev = None;
+        for c in text.chars() {
+            let id = scaled.glyph_id(c);
+            if let Some(p) = prev {
+                width += scaled.kern(p, id);
+            }
+            width += scaled.h_advance(id);
+            prev = Some(id);
+        }
+        (width, scaled.ascent(), scaled.descent())
+    }
+}
+
+type BitmapError = DrawingErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>;
+
+impl DrawingBackend for FontedBitmap<'_> {
+    type ErrorType = <BitMapBackend<'static> as DrawingBackend>::ErrorType;
+
+    fn get_size(&self) -> (u32, u32) {
+        self.inner.get_size()
+    }
+
+    fn ensure_prepared(&mut self) -> Result<(), BitmapError> {
+        self.inner.ensure_prepared()
+    }
+
+    fn present(&mut self) -> Result<(), BitmapError> {
+        self.inner.present()
+    }
+
+    fn draw_pixel(&mut self, point: BackendCoord, color: BackendColor) -> Result<(), BitmapError> {
+        self.inner.draw_pixel(point, color)
+    }
+
+    fn draw_line<S: plotters_backend::BackendStyle>(
+        &mut self,
+        from: BackendCoord,
+        to: BackendCoord,
+        style: &S,
+    ) -> Result<(), BitmapError> {
+        self.inner.draw_line(from, to, style)
+    }
+
+    fn draw_rect<S: plotters_backend::BackendStyle>(
+        &mut self,
+        upper_left: BackendCoord,
+        bottom_right: BackendCoord,
+        style: &S,
+        fill: bool,
+    ) -> Result<(), BitmapError> {
+        self.inner.draw_rect(upper_left, bottom_right, style, fill)
+    }
+
+    fn draw_path<S: plotters_backend::BackendStyle, I: IntoIterator<Item = BackendCoord>>(
+        &mut self,
+        path: I,
+        style: &S,
+    ) -> Result<(), BitmapError> {
+        self.inner.draw_path(path, style)
+    }
+
+    fn draw_circle<S: plotters_backend::BackendStyle>(
+        &mut self,
+        center: BackendCoord,
+        radius: u32,
+        style: &S,
+        fill: bool,
+    ) -> Result<(), BitmapError> {
+        self.inner.draw_circle(center, radius, style, fill)
+    }
+
+    fn fill_polygon<S: plotters_backend::BackendStyle, I: IntoIterator<Item = BackendCoord>>(
+        &mut self,
+        vert: I,
+        style: &S,
+    ) -> Result<(), BitmapError> {
+        self.inner.fill_polygon(vert, style)
+    }
+
+    fn draw_text<T: BackendTextStyle>(
+        &mut self,
+        text: &str,
+        style: &T,
+        pos: BackendCoord,
+    ) -> Result<(), BitmapError> {
+        let color = style.color();
+        if color.alpha == 0.0 {
+            return Ok(());
+        }
+        let size = style.size();
+        let (width, ascent, descent) = self.metrics(text, size);
+        let height = ascent - descent;
+        let anchor = style.anchor();
+        let left = pos.0 as f32
+            - match anchor.h_pos {
+                HPos::Left => 0.0,
+                HPos::Center => width / 2.0,
+                HPos::Right => width,
+            };
+        let top = pos.1 as f32
+            - match anchor.v_pos {
+                VPos::Top => 0.0,
+                VPos::Center => height / 2.0,
+                VPos::Bottom => height,
+            };
+        let baseline = top + ascent;
+        let scale = PxScale::from(size as f32);
+        let scaled = self.font.as_scaled(scale);
+        let mut caret = left;
+        let mut prev = None;
+        let mut result = Ok(());
+        for c in text.chars() {
+            let id = scaled.glyph_id(c);
+            if let Some(p) = prev {
+                caret += scaled.kern(p, id);
+            }
+            prev = Some(id);
+            let glyph = id.with_scale_and_position(scale, ab_glyph::point(caret, baseline));
+            caret += scaled.h_advance(id);
+            let Some(outline) = self.font.outline_glyph(glyph) else {
+                continue;
+            };
+            let bounds = outline.px_bounds();
+            let inner = &mut self.inner;
+            outline.draw(|gx, gy, coverage| {
+                if result.is_err() || coverage <= 0.0 {
+                    return;
+                }
+                let x = bounds.min.x as i32 + gx as i32;
+                let y = bounds.min.y as i32 + gy as i32;
+                let c = BackendColor {
+                    alpha: color.alpha * f64::from(coverage.min(1.0)),
+                    rgb: color.rgb,
+                };
+                result = inner.draw_pixel((x, y), c);
+            });
+            if result.is_err() {
+                break;
+            }
+        }
+        result
+    }
+
+    fn estimate_text_size<T: BackendTextStyle>(
+        &self,
+        text: &str,
+        style: &T,
+    ) -> Result<(u32, u32), BitmapError> {
+        let (width, ascent, descent) = self.metrics(text, style.size());
+        Ok((width.ceil() as u32, (ascent - descent).ceil() as u32))
+    }
+
+    fn blit_bitmap(
+        &mut self,
+        pos: BackendCoord,
+        size: (u32, u32),
+        src: &[u8],
+    ) -> Result<(), BitmapError> {
+        self.inner.blit_bitmap(pos, size, src)
+    }
+}
+
+/// The picture as PNG bytes, its text in `font`.
+///
+/// # Errors
+/// The drawing's or the encoder's error, as text.
+pub fn png(d: &PlotData, size: (u32, u32), font: &FontVec) -> Result<Vec<u8>, String> {
+    let (w, h) = size;
+    let mut rgb = vec![255u8; w as usize * h as usize * 3];
+    {
+        let inner = BitMapBackend::with_buffer(&mut rgb, size);
+        let root = FontedBitmap { inner, font }.into_drawing_area();
+        draw(&root, d)?;
+    }
+    let mut out = Vec::new();
+    {
+        let mut enc = ::png::Encoder::new(&mut out, w, h);
+        enc.set_color(::png::ColorType::Rgb);
+        enc.set_depth(::png::BitDepth::Eight);
+        let mut writer = enc.write_header().map_err(|e| e.to_string())?;
+        writer.write_image_data(&rgb).map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    std::fs::write(path, bytes)
+        .map_err(|e| Failure::Usage(format!("cannot write {}: {e}", path.display())))
+}
+
+/// `rover plot`.
+pub fn run(args: &PlotArgs, con: &mut Console<'_>) -> Exit {
+    let format = match format_of(&args.out) {
+        Ok(f) => f,
+        Err(f) => return con.fail(&f),
+    };
+    let recording = match super::replay::open(&args.file) {
+        Ok(r) => r,
+        Err(f) => return con.fail(&f),
+    };
+    if let Some(note) = super::replay::truncation_note(&args.file, &recording) {
+        con.note(&note);
+    }
+    let data = PlotData::from_recording(&recording);
+    let written = match format {
+        Format::Svg => svg(&data, args.size)
+            .map_err(Failure::Usage)
+            .and_then(|s| write(&args.out, s.as_bytes()))
+            .map(|()| args.out.clone()),
+        Format::Png => match find_font() {
+            Ok((font, font_path)) => png(&data, args.size, &font)
+                .map_err(Failure::Usage)
+                .and_then(|b| write(&args.out, &b))
+                .map(|()| {
+                    con.note(&format!("text in {}\n", font_path.display()));
+                    args.out.clone()
+                }),
+            Err(why) => {
+                let svg_path = args.out.with_extension("svg");
+                con.note(&format!(
+                    "note: a PNG needs a font for its text: {why}; writing {} as SVG instead\n",
+                    svg_path.display()
+                ));
+                svg(&data, args.size)
+                    .map_err(Failure::Usage)
+                    .and_then(|s| write(&svg_path, s.as_bytes()))
+                    .map(|()| svg_path)
+            }
+        },
+    };
+    match written {
+        Ok(p) => {
+            con.note(&format!(
+                "wrote {} ({} readings over {:.1} s)\n",
+                p.display(),
+                data.t.len(),
+                data.span_s
+            ));
+            Exit::Success
+        }
+        Err(f) => con.fail(&f),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_and_formats() {
+        assert_eq!(parse_size("800x600"), Ok((800, 600)));
+        assert!(parse_size("10x10").is_err());
+        assert!(parse_size("wide").is_err());
+        assert_eq!(format_of(Path::new("a.SVG")).unwrap(), Format::Svg);
+        assert_eq!(format_of(Path::new("a.png")).unwrap(), Format::Png);
+        assert!(format_of(Path::new("a.jpg")).is_err());
+    }
+
+    #[test]
+    fn fonts_rank_plain_sans_first() {
+        assert!(rank(Path::new("DejaVuSans.ttf")) < rank(Path::new("DejaVuSans-Bold.ttf")));
+        assert!(rank(Path::new("DejaVuSans.ttf")) < rank(Path::new("DejaVuSerif.ttf")));
+        assert!(rank(Path::new("DejaVuSans.ttf")) < rank(Path::new("DejaVuSansMono.ttf")));
+    }
+}
