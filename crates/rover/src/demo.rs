@@ -46,6 +46,10 @@ pub struct DemoArgs {
     /// Seed of the twin's noise
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub seed: u64,
+
+    /// Record the mission to this MCAP file (see `rover record`)
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<std::path::PathBuf>,
 }
 
 /// Parses `--speed`: a factor in 0.1..=50.
@@ -388,7 +392,15 @@ pub fn run(args: &DemoArgs, json: bool, con: &mut Console<'_>) -> Exit {
         Err(e) => return con.fail(&Failure::Usage(format!("cannot start the twin: {e}"))),
     };
     interrupt::install();
-    let rover = Rover::new(twin.transport()).with_config(client_config(args.speed));
+    let mut rover = Rover::new(twin.transport()).with_config(client_config(args.speed));
+    let recorder = match args.record.as_deref().map(crate::cmd::record::create) {
+        Some(Ok(r)) => Some(r.track_twin(twin.clone())),
+        Some(Err(f)) => return con.fail(&f),
+        None => None,
+    };
+    if let Some(r) = &recorder {
+        r.attach(&mut rover);
+    }
     let start_us = twin.view().t_us;
     let wall = Instant::now();
     let mut m = Mission {
@@ -426,6 +438,17 @@ pub fn run(args: &DemoArgs, json: bool, con: &mut Console<'_>) -> Exit {
     m.summary.commands = stats.commands_sent;
     m.summary.timeouts = stats.timeouts;
     m.summary.completed = outcome.is_ok();
+    if let Some(r) = &recorder {
+        r.record_link(&stats);
+        match r.finish() {
+            Ok(s) => m.con.note(&format!(
+                "recorded {} messages to {}\n",
+                s.total(),
+                r.path().display()
+            )),
+            Err(e) => m.con.note(&format!("error: {e}\n")),
+        }
+    }
     let s = m.summary.clone();
     let wall_s = wall.elapsed().as_secs_f64();
     let text = if json {

@@ -292,11 +292,15 @@ where
     }
     for (label, color, points) in series {
         let color = *color;
-        chart
+        let drawn = chart
             .draw_series(LineSeries::new(points.iter().copied(), color.stroke_width(2)))
-            .map_err(e)?
-            .label(label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            .map_err(e)?;
+        // An unlabelled series is the second line of a labelled one.
+        if !label.is_empty() {
+            drawn.label(label.as_str()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+        }
     }
     chart
         .configure_series_labels()
@@ -426,11 +430,11 @@ where
         if !d.t.is_empty() {
             let grey = RGBColor(120, 120, 120);
             s.push((
-                format!("CSA full scale ±{fs} A"),
+                format!("CSA full scale ±{fs:.3} A"),
                 grey,
                 vec![(x.start, fs), (x.end, fs)],
             ));
-            s.push((String::from("-full scale"), grey, vec![(x.start, -fs), (x.end, -fs)]));
+            s.push((String::new(), grey, vec![(x.start, -fs), (x.end, -fs)]));
         }
         panel(a, "motor currents (A)", x.clone(), &s, &[])?;
     }
