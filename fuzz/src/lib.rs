@@ -1,5 +1,6 @@
-//! Shared harnesses of the fuzz targets: the accumulator targets' (below)
-//! and the firmware core's ([`firmware`]).
+//! Shared harnesses of the fuzz targets: the accumulator targets' (below),
+//! the firmware core's ([`firmware`]) and the recording reader's
+//! ([`recording`]).
 //!
 //! Input layout, chosen so that a seed is easy to write by hand:
 //!
@@ -28,6 +29,7 @@
 //!   10 ms or more.
 
 pub mod firmware;
+pub mod recording;
 
 use roverhat_protocol::accumulator::{
     Accumulator, CommandAccumulator, DropReason, Feed, ResponseAccumulator, INTER_BYTE_TIMEOUT_US,
