@@ -63,6 +63,10 @@ pub struct DashboardArgs {
     #[arg(long)]
     pub keys_from_stdin: bool,
 
+    /// Play a recorded run (MCAP) instead of a live link: Space pause, ./, step, Left/Right seek
+    #[arg(long, value_name = "FILE.mcap")]
+    pub replay: Option<std::path::PathBuf>,
+
     /// Driving options.
     #[command(flatten)]
     pub driving: DriveArgs,
@@ -70,6 +74,9 @@ pub struct DashboardArgs {
 
 /// `rover dashboard`.
 pub fn run(args: &DashboardArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>) -> Exit {
+    if let Some(file) = &args.replay {
+        return crate::cmd::dashboard_replay::run(file, args, link, json, con);
+    }
     let teleop_config = match args.driving.config() {
         Ok(c) => c,
         Err(f) => return con.fail(&f),

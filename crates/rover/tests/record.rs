@@ -290,6 +290,55 @@ fn demo_record_and_plot_as_svg_and_png() {
 }
 
 #[test]
+fn dashboard_replays_a_recording_with_pause_and_step_keys() {
+    let file = temp("dash.mcap");
+    let (_, err, code) = run(&["demo", "--speed", "20", "--record", s(&file)]);
+    assert_eq!(code, 0, "{err}");
+    let frames = |keys: &str, n: &str| -> Vec<Value> {
+        use std::io::Write;
+        let mut args = vec![
+            "--json", "dashboard", "--replay", s(&file), "--frames", n, "--interval", "100ms",
+            "--size", "100x30",
+        ];
+        if !keys.is_empty() {
+            args.push("--keys-from-stdin");
+        }
+        let mut child = rover()
+            .args(&args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        child.stdin.take().unwrap().write_all(keys.as_bytes()).unwrap();
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    // Playing: each frame is 100 ms further on, the charts fill.
+    let played = frames("", "3");
+    let t: Vec<f64> = played.iter().map(|f| f["t_s"].as_f64().unwrap()).collect();
+    assert_eq!(t, [0.1, 0.2, 0.3]);
+    let text = played[2]["lines"].to_string();
+    assert!(text.contains("replay dash.mcap") && text.contains("playing"), "{text}");
+    assert!(text.contains("accel (g)") && text.contains("Central"), "{text}");
+    // Space pauses: the position stays; `.` steps one reading on. (The
+    // end of a key script quits, so the scripts wait at their end.)
+    let paused = frames("space\nwait 5s\n", "2");
+    assert_eq!(paused[0]["paused"], true);
+    assert_eq!(paused[0]["t_s"], paused[1]["t_s"]);
+    let stepped = frames("space\n.\nwait 5s\n", "1");
+    assert!(stepped[0]["t_s"].as_f64().unwrap() > 0.1, "{}", stepped[0]["t_s"]);
+    // A link flag with --replay is a usage error.
+    let (_, err, code) = run(&["--sim", "dashboard", "--replay", s(&file), "--once"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("drop the link flags"), "{err}");
+}
+
+#[test]
 fn png_without_a_font_falls_back_to_svg_and_says_so() {
     let file = temp("nofont.mcap");
     let (_, err, code) = run(&["demo", "--speed", "20", "--record", s(&file)]);
