@@ -42,7 +42,10 @@ pub fn run(data: &[u8]) {
             let n = part.entries().len();
             assert!(n <= entries.len());
             for (a, b) in part.entries().iter().zip(entries) {
-                assert_eq!((a.topic, a.sequence, a.log_time_ns), (b.topic, b.sequence, b.log_time_ns));
+                assert_eq!(
+                    (a.topic, a.sequence, a.log_time_ns),
+                    (b.topic, b.sequence, b.log_time_ns)
+                );
             }
         }
     }
@@ -165,7 +168,11 @@ fn complete() -> Vec<u8> {
             time: UNIX_EPOCH + Duration::from_millis(i),
             source: Source::Uart,
         };
-        w.json(schema::TELEMETRY, 2 + i * 50, &TelemetryMessage::new(&reading, Some(i * 50_000)));
+        w.json(
+            schema::TELEMETRY,
+            2 + i * 50,
+            &TelemetryMessage::new(&reading, Some(i * 50_000)),
+        );
         let pose = twin.pose();
         let timestamp = Time::from_ns(i * 50_000_000);
         w.json(

@@ -76,16 +76,29 @@ fn wait_for_readings(path: &Path) {
 fn record_then_replay_as_json_gives_the_recorded_readings() {
     let file = temp("sim.mcap");
     let (out, err, code) = run(&[
-        "--sim", "record", "--out", s(&file), "--duration", "1500ms", "--rate", "20",
+        "--sim",
+        "record",
+        "--out",
+        s(&file),
+        "--duration",
+        "1500ms",
+        "--rate",
+        "20",
     ]);
     assert_eq!(code, 0, "{err}");
     assert!(out.is_empty(), "{out}");
-    assert!(err.contains("recorded") && err.contains("readings"), "{err}");
+    assert!(
+        err.contains("recorded") && err.contains("readings"),
+        "{err}"
+    );
     let run_ = Recording::open(&file).unwrap();
     assert!(run_.truncated().is_none());
     let counts = run_.counts();
     for topic in record::CHANNELS {
-        assert!(counts.get(topic).copied().unwrap_or(0) > 0, "{topic}: {counts:?}");
+        assert!(
+            counts.get(topic).copied().unwrap_or(0) > 0,
+            "{topic}: {counts:?}"
+        );
     }
     let readings: Vec<_> = run_.readings().cloned().collect();
     assert!(
@@ -155,14 +168,10 @@ fn sigint_ends_the_file_properly() {
     assert!(run_.truncated().is_none());
     assert!(run_.readings().count() > 3);
     // The last command puts telemetry back off (it was off at the start).
-    let last_command = run_
-        .entries()
-        .iter()
-        .rev()
-        .find_map(|e| match &e.event {
-            Event::Command { id, mailbox, .. } => Some((id.value(), mailbox[0])),
-            _ => None,
-        });
+    let last_command = run_.entries().iter().rev().find_map(|e| match &e.event {
+        Event::Command { id, mailbox, .. } => Some((id.value(), mailbox[0])),
+        _ => None,
+    });
     assert_eq!(last_command, Some((0x0019, 0)));
 }
 
@@ -180,7 +189,10 @@ fn sigkill_leaves_a_file_replay_reads_up_to_its_last_chunk() {
     child.kill().unwrap();
     let _ = child.wait();
     let bytes = std::fs::read(&file).unwrap();
-    assert!(!bytes.ends_with(b"\x89MCAP0\r\n"), "no footer after SIGKILL");
+    assert!(
+        !bytes.ends_with(b"\x89MCAP0\r\n"),
+        "no footer after SIGKILL"
+    );
     let (out, err, code) = run(&["replay", s(&file), "--format", "csv"]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("cut short"), "{err}");
@@ -221,7 +233,10 @@ fn svg_checks(svg: &str) {
         "t (s)",
         "x (m)",
     ] {
-        assert!(texts.iter().any(|t| t == text), "no text {text:?} in {texts:?}");
+        assert!(
+            texts.iter().any(|t| t == text),
+            "no text {text:?} in {texts:?}"
+        );
     }
     // Series are polylines: 3 accel, 3 gyro, TOF, 4 currents and 2 full
     // scale lines, 4 throttles, the path, and the legend's samples.
@@ -247,7 +262,10 @@ fn demo_record_and_plot_as_svg_and_png() {
         .filter(|e| matches!(e.event, Event::Pose(_)))
         .count();
     assert!(poses > 20, "{poses}");
-    assert!(run_.readings().any(|r| r.tof_mm() > 0), "MODI is on in the demo");
+    assert!(
+        run_.readings().any(|r| r.tof_mm() > 0),
+        "MODI is on in the demo"
+    );
 
     let svg_path = temp("demo.svg");
     let (_, err, code) = run(&["plot", s(&file), "--out", s(&svg_path)]);
@@ -283,7 +301,10 @@ fn demo_record_and_plot_as_svg_and_png() {
         }
         Err(_) => {
             // No font on this machine: an SVG beside it, and a note.
-            assert!(err.contains("writing") && err.contains("as SVG instead"), "{err}");
+            assert!(
+                err.contains("writing") && err.contains("as SVG instead"),
+                "{err}"
+            );
             svg_checks(&std::fs::read_to_string(png_path.with_extension("svg")).unwrap());
         }
     }
@@ -297,8 +318,16 @@ fn dashboard_replays_a_recording_with_pause_and_step_keys() {
     let frames = |keys: &str, n: &str| -> Vec<Value> {
         use std::io::Write;
         let mut args = vec![
-            "--json", "dashboard", "--replay", s(&file), "--frames", n, "--interval", "100ms",
-            "--size", "100x30",
+            "--json",
+            "dashboard",
+            "--replay",
+            s(&file),
+            "--frames",
+            n,
+            "--interval",
+            "100ms",
+            "--size",
+            "100x30",
         ];
         if !keys.is_empty() {
             args.push("--keys-from-stdin");
@@ -310,9 +339,19 @@ fn dashboard_replays_a_recording_with_pause_and_step_keys() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        child.stdin.take().unwrap().write_all(keys.as_bytes()).unwrap();
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(keys.as_bytes())
+            .unwrap();
         let out = child.wait_with_output().unwrap();
-        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         String::from_utf8_lossy(&out.stdout)
             .lines()
             .map(|l| serde_json::from_str(l).unwrap())
@@ -323,15 +362,25 @@ fn dashboard_replays_a_recording_with_pause_and_step_keys() {
     let t: Vec<f64> = played.iter().map(|f| f["t_s"].as_f64().unwrap()).collect();
     assert_eq!(t, [0.1, 0.2, 0.3]);
     let text = played[2]["lines"].to_string();
-    assert!(text.contains("replay dash.mcap") && text.contains("playing"), "{text}");
-    assert!(text.contains("accel (g)") && text.contains("Central"), "{text}");
+    assert!(
+        text.contains("replay dash.mcap") && text.contains("playing"),
+        "{text}"
+    );
+    assert!(
+        text.contains("accel (g)") && text.contains("Central"),
+        "{text}"
+    );
     // Space pauses: the position stays; `.` steps one reading on. (The
     // end of a key script quits, so the scripts wait at their end.)
     let paused = frames("space\nwait 5s\n", "2");
     assert_eq!(paused[0]["paused"], true);
     assert_eq!(paused[0]["t_s"], paused[1]["t_s"]);
     let stepped = frames("space\n.\nwait 5s\n", "1");
-    assert!(stepped[0]["t_s"].as_f64().unwrap() > 0.1, "{}", stepped[0]["t_s"]);
+    assert!(
+        stepped[0]["t_s"].as_f64().unwrap() > 0.1,
+        "{}",
+        stepped[0]["t_s"]
+    );
     // A link flag with --replay is a usage error.
     let (_, err, code) = run(&["--sim", "dashboard", "--replay", s(&file), "--once"]);
     assert_eq!(code, 2);
@@ -351,7 +400,10 @@ fn png_without_a_font_falls_back_to_svg_and_says_so() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{err}");
-    assert!(err.contains("a PNG needs a font") && err.contains("as SVG instead"), "{err}");
+    assert!(
+        err.contains("a PNG needs a font") && err.contains("as SVG instead"),
+        "{err}"
+    );
     assert!(!png_path.exists());
     svg_checks(&std::fs::read_to_string(png_path.with_extension("svg")).unwrap());
 }
@@ -361,7 +413,13 @@ fn sim_record_keeps_the_ground_truth_of_a_served_twin() {
     let file = temp("served.mcap");
     let mut child = rover()
         .args([
-            "sim", "--tcp", "127.0.0.1:0", "--nvm", ":memory:", "--record", s(&file),
+            "sim",
+            "--tcp",
+            "127.0.0.1:0",
+            "--nvm",
+            ":memory:",
+            "--record",
+            s(&file),
         ])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -387,7 +445,10 @@ fn sim_record_keeps_the_ground_truth_of_a_served_twin() {
         .collect();
     assert!(twin.len() > 3, "{}", twin.len());
     assert!(twin.iter().any(|t| t.throttles == [30; 4]));
-    assert!(twin.last().unwrap().x_m > twin.first().unwrap().x_m, "it drove forward");
+    assert!(
+        twin.last().unwrap().x_m > twin.first().unwrap().x_m,
+        "it drove forward"
+    );
 }
 
 #[test]
@@ -434,7 +495,10 @@ fn bad_files_exit_2_with_the_reason() {
             let (out, err, code) = run(&args);
             assert_eq!(code, 2, "{cmd} {file:?}: {err}");
             assert!(out.is_empty(), "{out}");
-            assert!(err.contains(reason) && err.contains(s(file)), "{cmd}: {err}");
+            assert!(
+                err.contains(reason) && err.contains(s(file)),
+                "{cmd}: {err}"
+            );
         }
     }
     let (_, err, code) = run(&["replay", s(&foreign), "--speed", "0"]);
@@ -487,6 +551,9 @@ fn the_official_python_reader_accepts_the_file() {
             ours.counts().get(topic).copied().unwrap_or(0)
         );
     }
-    assert_eq!(v["channels"]["/roverhat/pose"]["schema"], "foxglove.PoseInFrame");
+    assert_eq!(
+        v["channels"]["/roverhat/pose"]["schema"],
+        "foxglove.PoseInFrame"
+    );
     assert_eq!(v["channels"]["/tf"]["schema"], "foxglove.FrameTransform");
 }

@@ -39,7 +39,10 @@ impl Buf {
 }
 
 fn temp(name: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("roverhat-record-{}-{name}.mcap", std::process::id()))
+    std::env::temp_dir().join(format!(
+        "roverhat-record-{}-{name}.mcap",
+        std::process::id()
+    ))
 }
 
 /// A short run on a twin at 10x: telemetry on, drive, a raw unknown
@@ -165,7 +168,10 @@ fn round_trip_from_the_twin() {
 fn same(e: &roverhat::record::Entry) -> String {
     let event = match &e.event {
         Event::Reading { reading, twin_t_us } => {
-            format!("{:?} {:?} {:?} {twin_t_us:?}", reading.raw, reading.time, reading.source)
+            format!(
+                "{:?} {:?} {:?} {twin_t_us:?}",
+                reading.raw, reading.time, reading.source
+            )
         }
         other => format!("{other:?}"),
     };
@@ -203,7 +209,10 @@ fn a_file_cut_anywhere_reads_up_to_its_last_chunk_or_says_why_not() {
                 }
             }
             Err(e) => assert!(
-                matches!(e, ReadError::Empty | ReadError::NotMcap | ReadError::Damaged { .. }),
+                matches!(
+                    e,
+                    ReadError::Empty | ReadError::NotMcap | ReadError::Damaged { .. }
+                ),
                 "cut at {cut}: {e}"
             ),
         }
@@ -220,7 +229,10 @@ fn bad_files_say_what_is_wrong() {
         ReadError::NotMcap
     );
     let missing = Recording::open("/nonexistent/run.mcap").unwrap_err();
-    assert!(missing.to_string().contains("/nonexistent/run.mcap"), "{missing}");
+    assert!(
+        missing.to_string().contains("/nonexistent/run.mcap"),
+        "{missing}"
+    );
 
     // A valid MCAP file of somebody else's: a camera channel.
     let mut buf = io::Cursor::new(Vec::new());

@@ -183,9 +183,10 @@ impl Player {
                             } else {
                                 BleRole::Central
                             }),
-                            leds: Some([0, 1, 2, 3].map(|i| {
-                                color(tw.leds.get(i).map_or("off", String::as_str))
-                            })),
+                            leds: Some(
+                                [0, 1, 2, 3]
+                                    .map(|i| color(tw.leds.get(i).map_or("off", String::as_str))),
+                            ),
                             ..base.clone()
                         }),
                     ));
@@ -270,10 +271,9 @@ impl Player {
         }
         match key.code {
             KeyCode::Char('q') | KeyCode::Esc => return true,
-            KeyCode::Char(' ') => {
-                if !self.paused || self.pos < self.span {
-                    self.paused = !self.paused;
-                }
+            // At the end there is nothing left to play.
+            KeyCode::Char(' ') if !self.paused || self.pos < self.span => {
+                self.paused = !self.paused;
             }
             KeyCode::Char('.') => {
                 self.paused = true;
@@ -396,9 +396,10 @@ pub fn run(
     if let Some(note) = super::replay::truncation_note(file, &recording) {
         con.note(&note);
     }
-    let label = file
-        .file_name()
-        .map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let label = file.file_name().map_or_else(
+        || file.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
     let mut player = Player::new(&recording, &label);
     interrupt::install();
     match frames {

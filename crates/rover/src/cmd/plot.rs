@@ -284,7 +284,10 @@ where
     if series.iter().all(|s| s.2.is_empty()) {
         area.draw(&Text::new(
             "no data in this recording",
-            (area.dim_in_pixel().0 as i32 / 3, area.dim_in_pixel().1 as i32 / 2),
+            (
+                area.dim_in_pixel().0 as i32 / 3,
+                area.dim_in_pixel().1 as i32 / 2,
+            ),
             (FONT, 18),
         ))
         .map_err(e)?;
@@ -293,7 +296,10 @@ where
     for (label, color, points) in series {
         let color = *color;
         let drawn = chart
-            .draw_series(LineSeries::new(points.iter().copied(), color.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                points.iter().copied(),
+                color.stroke_width(2),
+            ))
             .map_err(e)?;
         // An unlabelled series is the second line of a labelled one.
         if !label.is_empty() {
@@ -329,7 +335,10 @@ where
         chart.configure_mesh().draw().map_err(e)?;
         area.draw(&Text::new(
             "no ground truth: not a run on the twin",
-            (area.dim_in_pixel().0 as i32 / 5, area.dim_in_pixel().1 as i32 / 2),
+            (
+                area.dim_in_pixel().0 as i32 / 5,
+                area.dim_in_pixel().1 as i32 / 2,
+            ),
             (FONT, 18),
         ))
         .map_err(e)?;
@@ -354,7 +363,10 @@ where
         .map_err(e)?;
     let color = MOTOR_COLORS[0];
     chart
-        .draw_series(LineSeries::new(d.path.iter().copied(), color.stroke_width(2)))
+        .draw_series(LineSeries::new(
+            d.path.iter().copied(),
+            color.stroke_width(2),
+        ))
         .map_err(e)?
         .label("path")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
@@ -409,10 +421,22 @@ where
     };
     let mut it = panels.iter();
     if let Some(a) = it.next() {
-        panel(a, "acceleration (m/s²)", x.clone(), &axes("accel", &d.accel), &[])?;
+        panel(
+            a,
+            "acceleration (m/s²)",
+            x.clone(),
+            &axes("accel", &d.accel),
+            &[],
+        )?;
     }
     if let Some(a) = it.next() {
-        panel(a, "angular rate (rad/s)", x.clone(), &axes("gyro", &d.gyro), &[])?;
+        panel(
+            a,
+            "angular rate (rad/s)",
+            x.clone(),
+            &axes("gyro", &d.gyro),
+            &[],
+        )?;
     }
     if let Some(a) = it.next() {
         let tof = vec![(String::from("tof"), MOTOR_COLORS[3], d.tof.clone())];

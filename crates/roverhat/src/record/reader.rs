@@ -175,8 +175,8 @@ impl Recording {
         }
         let stream = mcap::MessageStream::new_with_options(bytes, Options::IgnoreEndMagic.into())
             .map_err(|e| ReadError::Damaged {
-                reason: e.to_string(),
-            })?;
+            reason: e.to_string(),
+        })?;
         let mut entries = Vec::new();
         let mut foreign: BTreeMap<String, u64> = BTreeMap::new();
         let mut truncated = None;
