@@ -277,9 +277,9 @@ fn demo_record_and_plot_as_svg_and_png() {
     assert_eq!(code, 0, "{err}");
     match rover_cli::cmd::plot::find_font() {
         Ok(_) => {
-            let decoder = png::Decoder::new(std::fs::File::open(&png_path).unwrap());
+            let decoder = png::Decoder::new(std::io::Cursor::new(std::fs::read(&png_path).unwrap()));
             let mut reader = decoder.read_info().unwrap();
-            let mut buf = vec![0; reader.output_buffer_size()];
+            let mut buf = vec![0; reader.output_buffer_size().unwrap()];
             let info = reader.next_frame(&mut buf).unwrap();
             assert_eq!((info.width, info.height), (800, 600));
             let px: Vec<[u8; 3]> = buf[..info.buffer_size()]
