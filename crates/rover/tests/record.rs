@@ -277,7 +277,8 @@ fn demo_record_and_plot_as_svg_and_png() {
     assert_eq!(code, 0, "{err}");
     match rover_cli::cmd::plot::find_font() {
         Ok(_) => {
-            let decoder = png::Decoder::new(std::io::Cursor::new(std::fs::read(&png_path).unwrap()));
+            let decoder =
+                png::Decoder::new(std::io::Cursor::new(std::fs::read(&png_path).unwrap()));
             let mut reader = decoder.read_info().unwrap();
             let mut buf = vec![0; reader.output_buffer_size().unwrap()];
             let info = reader.next_frame(&mut buf).unwrap();

@@ -254,8 +254,29 @@ fn range(values: impl Iterator<Item = f64>) -> Range<f64> {
 
 type Series<'a> = (String, RGBColor, Vec<(f64, f64)>);
 
+/// Text and margin sizes for a picture: those of 1600 x 1200, scaled.
+#[derive(Debug, Clone, Copy)]
+struct Scale(f64);
+
+impl Scale {
+    fn of(size: (u32, u32)) -> Scale {
+        let k = (f64::from(size.0) / 1600.0).min(f64::from(size.1) / 1200.0);
+        Scale(k.clamp(0.4, 4.0))
+    }
+
+    fn px(self, base: u32) -> u32 {
+        (f64::from(base) * self.0).round().max(1.0) as u32
+    }
+
+    fn font(self, base: u32) -> (&'static str, u32) {
+        (FONT, self.px(base))
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
 fn panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
+    k: Scale,
     caption: &str,
     x: Range<f64>,
     series: &[Series<'_>],
@@ -268,17 +289,17 @@ where
     let points = series.iter().flat_map(|s| s.2.iter().map(|p| p.1));
     let y = range(points.chain(y_extra.iter().copied()));
     let mut chart = ChartBuilder::on(area)
-        .caption(caption, (FONT, 22))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(60)
+        .caption(caption, k.font(22))
+        .margin(k.px(12))
+        .x_label_area_size(k.px(36))
+        .y_label_area_size(k.px(60))
         .build_cartesian_2d(x, y)
         .map_err(e)?;
     chart
         .configure_mesh()
         .x_desc("t (s)")
         .light_line_style(WHITE.mix(0.0))
-        .label_style((FONT, 14))
+        .label_style(k.font(14))
         .draw()
         .map_err(e)?;
     if series.iter().all(|s| s.2.is_empty()) {
@@ -288,7 +309,7 @@ where
                 area.dim_in_pixel().0 as i32 / 3,
                 area.dim_in_pixel().1 as i32 / 2,
             ),
-            (FONT, 18),
+            k.font(18),
         ))
         .map_err(e)?;
         return Ok(());
@@ -311,7 +332,7 @@ where
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
-        .label_font((FONT, 14))
+        .label_font(k.font(14))
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -319,17 +340,21 @@ where
     Ok(())
 }
 
-fn path_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, d: &PlotData) -> Result<(), String>
+fn path_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    k: Scale,
+    d: &PlotData,
+) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     if d.path.is_empty() {
         let mut chart = ChartBuilder::on(area)
-            .caption("path (m), ground truth", (FONT, 22))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(60)
+            .caption("path (m), ground truth", k.font(22))
+            .margin(k.px(12))
+            .x_label_area_size(k.px(36))
+            .y_label_area_size(k.px(60))
             .build_cartesian_2d(0.0..3.0, 0.0..2.0)
             .map_err(e)?;
         chart.configure_mesh().draw().map_err(e)?;
@@ -339,7 +364,7 @@ where
                 area.dim_in_pixel().0 as i32 / 5,
                 area.dim_in_pixel().1 as i32 / 2,
             ),
-            (FONT, 18),
+            k.font(18),
         ))
         .map_err(e)?;
         return Ok(());
@@ -348,17 +373,17 @@ where
     let xs = range(d.path.iter().map(|p| p.0).chain([0.0, 3.0]));
     let ys = range(d.path.iter().map(|p| p.1).chain([0.0, 2.0]));
     let mut chart = ChartBuilder::on(area)
-        .caption("path (m), ground truth", (FONT, 22))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(60)
+        .caption("path (m), ground truth", k.font(22))
+        .margin(k.px(12))
+        .x_label_area_size(k.px(36))
+        .y_label_area_size(k.px(60))
         .build_cartesian_2d(xs, ys)
         .map_err(e)?;
     chart
         .configure_mesh()
         .x_desc("x (m)")
         .light_line_style(WHITE.mix(0.0))
-        .label_style((FONT, 14))
+        .label_style(k.font(14))
         .draw()
         .map_err(e)?;
     let color = MOTOR_COLORS[0];
@@ -381,7 +406,7 @@ where
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
-        .label_font((FONT, 14))
+        .label_font(k.font(14))
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -403,10 +428,11 @@ where
 {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
+    let k = Scale::of(root.dim_in_pixel());
     let root = root
         .titled(
             &format!("roverhat run, {:.1} s, {} readings", d.span_s, d.t.len()),
-            (FONT, 28),
+            k.font(28),
         )
         .map_err(e)?;
     let panels = root.split_evenly((3, 2));
@@ -423,6 +449,7 @@ where
     if let Some(a) = it.next() {
         panel(
             a,
+            k,
             "acceleration (m/s²)",
             x.clone(),
             &axes("accel", &d.accel),
@@ -432,6 +459,7 @@ where
     if let Some(a) = it.next() {
         panel(
             a,
+            k,
             "angular rate (rad/s)",
             x.clone(),
             &axes("gyro", &d.gyro),
@@ -440,7 +468,7 @@ where
     }
     if let Some(a) = it.next() {
         let tof = vec![(String::from("tof"), MOTOR_COLORS[3], d.tof.clone())];
-        panel(a, "TOF distance (m)", x.clone(), &tof, &[])?;
+        panel(a, k, "TOF distance (m)", x.clone(), &tof, &[])?;
     }
     if let Some(a) = it.next() {
         let mut s: Vec<Series<'_>> = d
@@ -460,7 +488,7 @@ where
             ));
             s.push((String::new(), grey, vec![(x.start, -fs), (x.end, -fs)]));
         }
-        panel(a, "motor currents (A)", x.clone(), &s, &[])?;
+        panel(a, k, "motor currents (A)", x.clone(), &s, &[])?;
     }
     if let Some(a) = it.next() {
         let s: Vec<Series<'_>> = d
@@ -470,10 +498,10 @@ where
             .enumerate()
             .map(|(i, (v, c))| (format!("M{}", i + 1), c, v.clone()))
             .collect();
-        panel(a, "throttles (%)", x.clone(), &s, &[-100.0, 100.0])?;
+        panel(a, k, "throttles (%)", x.clone(), &s, &[-100.0, 100.0])?;
     }
     if let Some(a) = it.next() {
-        path_panel(a, d)?;
+        path_panel(a, k, d)?;
     }
     root.present().map_err(e)?;
     Ok(())
