@@ -49,6 +49,19 @@ fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
     }
 }
 
+/// One recording of the demo mission for the tests that read it (the twin
+/// at 4x, its default).
+fn demo_file() -> &'static Path {
+    static FILE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    FILE.get_or_init(|| {
+        let file = temp("demo-shared.mcap");
+        let (_, err, code) = run(&["demo", "--record", s(&file)]);
+        assert_eq!(code, 0, "{err}");
+        assert!(err.contains("recorded"), "{err}");
+        file
+    })
+}
+
 fn signal(child: &Child, sig: &str) {
     let pid = child.id().to_string();
     assert!(Process::new("kill")
@@ -251,11 +264,8 @@ fn svg_checks(svg: &str) {
 
 #[test]
 fn demo_record_and_plot_as_svg_and_png() {
-    let file = temp("demo.mcap");
-    let (_, err, code) = run(&["demo", "--speed", "20", "--record", s(&file)]);
-    assert_eq!(code, 0, "{err}");
-    assert!(err.contains("recorded"), "{err}");
-    let run_ = Recording::open(&file).unwrap();
+    let file = demo_file();
+    let run_ = Recording::open(file).unwrap();
     let poses = run_
         .entries()
         .iter()
@@ -268,12 +278,12 @@ fn demo_record_and_plot_as_svg_and_png() {
     );
 
     let svg_path = temp("demo.svg");
-    let (_, err, code) = run(&["plot", s(&file), "--out", s(&svg_path)]);
+    let (_, err, code) = run(&["plot", s(file), "--out", s(&svg_path)]);
     assert_eq!(code, 0, "{err}");
     svg_checks(&std::fs::read_to_string(&svg_path).unwrap());
 
     let png_path = temp("demo.png");
-    let (_, err, code) = run(&["plot", s(&file), "--out", s(&png_path), "--size", "800x600"]);
+    let (_, err, code) = run(&["plot", s(file), "--out", s(&png_path), "--size", "800x600"]);
     assert_eq!(code, 0, "{err}");
     match rover_cli::cmd::plot::find_font() {
         Ok(_) => {
@@ -313,20 +323,18 @@ fn demo_record_and_plot_as_svg_and_png() {
 
 #[test]
 fn dashboard_replays_a_recording_with_pause_and_step_keys() {
-    let file = temp("dash.mcap");
-    let (_, err, code) = run(&["demo", "--speed", "20", "--record", s(&file)]);
-    assert_eq!(code, 0, "{err}");
+    let file = demo_file();
     let frames = |keys: &str, n: &str| -> Vec<Value> {
         use std::io::Write;
         let mut args = vec![
             "--json",
             "dashboard",
             "--replay",
-            s(&file),
+            s(file),
             "--frames",
             n,
             "--interval",
-            "100ms",
+            "200ms",
             "--size",
             "100x30",
         ];
@@ -361,10 +369,10 @@ fn dashboard_replays_a_recording_with_pause_and_step_keys() {
     // Playing: each frame is 100 ms further on, the charts fill.
     let played = frames("", "3");
     let t: Vec<f64> = played.iter().map(|f| f["t_s"].as_f64().unwrap()).collect();
-    assert_eq!(t, [0.1, 0.2, 0.3]);
+    assert_eq!(t, [0.2, 0.4, 0.6]);
     let text = played[2]["lines"].to_string();
     assert!(
-        text.contains("replay dash.mcap") && text.contains("playing"),
+        text.contains("replay demo-shared.mcap") && text.contains("playing"),
         "{text}"
     );
     assert!(
@@ -383,19 +391,17 @@ fn dashboard_replays_a_recording_with_pause_and_step_keys() {
         stepped[0]["t_s"]
     );
     // A link flag with --replay is a usage error.
-    let (_, err, code) = run(&["--sim", "dashboard", "--replay", s(&file), "--once"]);
+    let (_, err, code) = run(&["--sim", "dashboard", "--replay", s(file), "--once"]);
     assert_eq!(code, 2);
     assert!(err.contains("drop the link flags"), "{err}");
 }
 
 #[test]
 fn png_without_a_font_falls_back_to_svg_and_says_so() {
-    let file = temp("nofont.mcap");
-    let (_, err, code) = run(&["demo", "--speed", "20", "--record", s(&file)]);
-    assert_eq!(code, 0, "{err}");
+    let file = demo_file();
     let png_path = temp("nofont.png");
     let out = rover()
-        .args(["plot", s(&file), "--out", s(&png_path)])
+        .args(["plot", s(file), "--out", s(&png_path)])
         .env("ROVER_FONT", "/nonexistent/font.ttf")
         .output()
         .unwrap();
@@ -523,13 +529,11 @@ fn the_official_python_reader_accepts_the_file() {
         eprintln!("ROVERHAT_PYTHON_MCAP is not set: the Python mcap check does not run here");
         return;
     };
-    let file = temp("python.mcap");
-    let (_, err, code) = run(&["demo", "--speed", "20", "--record", s(&file)]);
-    assert_eq!(code, 0, "{err}");
+    let file = demo_file();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/mcap_check.py");
     let out = Process::new(&python)
         .arg(&script)
-        .arg(&file)
+        .arg(file)
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -539,7 +543,7 @@ fn the_official_python_reader_accepts_the_file() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: Value = serde_json::from_str(stdout.trim()).unwrap();
-    let ours = Recording::open(&file).unwrap();
+    let ours = Recording::open(file).unwrap();
     assert_eq!(v["messages"], ours.entries().len() as u64);
     for topic in record::CHANNELS {
         assert_eq!(

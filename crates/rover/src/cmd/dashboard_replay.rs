@@ -16,8 +16,8 @@
 //! Nothing is sent anywhere: a replay needs no link (and takes none).
 //! Without a terminal, `--once` / `--frames N` print text frames as the
 //! live dashboard does, each `--interval` of replay time after the last
-//! (without waiting); `--keys-from-stdin` takes the keys above from stdin
-//! before each frame.
+//! (without waiting); `--keys-from-stdin` takes the keys above from stdin,
+//! those that come within an `--interval` of real time before each frame.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -423,10 +423,21 @@ fn text_frames(
         }
         player.advance(args.interval);
         if let Some(input) = keys.as_mut() {
-            // The keys that have come, a short wait for each.
-            while let Ok(Some(Event::Key(k))) = input.next_event(Duration::from_millis(30)) {
-                if player.key(&k) {
-                    return Exit::Success;
+            // The keys that come within an interval of real time.
+            let due = Instant::now() + args.interval;
+            loop {
+                let now = Instant::now();
+                if now >= due {
+                    break;
+                }
+                match input.next_event(due - now) {
+                    Ok(Some(Event::Key(k))) => {
+                        if player.key(&k) {
+                            return Exit::Success;
+                        }
+                    }
+                    Ok(Some(_)) => {}
+                    Ok(None) | Err(_) => break,
                 }
             }
         }
