@@ -20,6 +20,8 @@
 //!   game-controller) driving, built on [`session`] (the app loop wired to
 //!   a client, terminal-free), [`keys`] (terminal and scripted key input)
 //!   and [`drive`] (driving options, the full-screen loop, text frames);
+//! - [`cmd`]: runs to and from MCAP files (`record`, `replay`, `plot`,
+//!   `dashboard --replay`, `sim --record`);
 //! - [`output`]: how sensor values are printed, in text and JSON;
 //! - [`interrupt`]: Ctrl-C as a flag for the long-running subcommands.
 //!
