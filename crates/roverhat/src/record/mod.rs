@@ -12,7 +12,7 @@
 //!
 //! | topic | schema | one message per |
 //! |---|---|---|
-//! | `/roverhat/telemetry` | `roverhat.Telemetry` | reading: `accel_mps2` [3], `gyro_rad_s` [3], `tof_m` (`null` with MODI off), `currents_a` [4], `raw`, `source`, `twin_t_us` |
+//! | `/roverhat/telemetry` | `roverhat.Telemetry` | reading: `accel_mps2` (3), `gyro_rad_s` (3), `tof_m` (`null` with MODI off), `currents_a` (4), `raw`, `source`, `twin_t_us` |
 //! | `/roverhat/command` | `roverhat.Command` | attempt sent: `id`, `name`, `attempt`, `params` (decoded), `mailbox` (20 bytes) |
 //! | `/roverhat/response` | `roverhat.Response` | attempt ended: `id`, `answered`, `code`, `code_name`, `latency_ms`, `attempts` |
 //! | `/roverhat/link` | `roverhat.LinkStats` | second or so: the [`LinkStats`](crate::LinkStats) counters, loss, latency p50/p99 |
