@@ -288,3 +288,34 @@ fn bad_files_say_what_is_wrong() {
     );
     let _ = CommandId::Nop;
 }
+
+#[test]
+fn ble_readings_are_recorded_with_their_packet_index() {
+    use roverhat::testing::{FakeDevice, Timing};
+    use roverhat::Source;
+    let path = temp("ble");
+    let device = FakeDevice::with_timing(Timing {
+        telemetry_period: Duration::from_millis(30),
+        pair_gap: Duration::from_millis(5),
+        ..Timing::default()
+    });
+    let mut rover = Rover::over_ble(device.ble_link());
+    let recorder = Recorder::create(&path).unwrap();
+    recorder.attach(&mut rover);
+    rover.set_telemetry(Switch::On).unwrap();
+    let mut seen = Vec::new();
+    while seen.len() < 4 {
+        if let Some(r) = rover.poll_telemetry(Duration::from_millis(500)).unwrap() {
+            seen.push(r);
+        }
+    }
+    recorder.finish().unwrap();
+    let run = Recording::open(&path).unwrap();
+    let read: Vec<&Reading> = run.readings().collect();
+    assert_eq!(read.len(), 4);
+    for (a, b) in read.iter().zip(&seen) {
+        assert!(matches!(a.source, Source::Ble { .. }));
+        assert_eq!((a.raw, a.source, a.time), (b.raw, b.source, b.time));
+    }
+    std::fs::remove_file(&path).unwrap();
+}

@@ -65,7 +65,7 @@ pub fn run(args: &RecordArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
     recorder.attach(&mut rover);
     interrupt::install();
     let start = Instant::now();
-    let outcome = record(&mut rover, args);
+    let outcome = record(&mut rover, &recorder, args);
     recorder.record_link(rover.stats());
     let summary = recorder.finish();
     let secs = start.elapsed().as_secs_f64();
@@ -98,7 +98,7 @@ pub fn run(args: &RecordArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
 }
 
 /// Records until the duration ends, Ctrl-C or a link failure.
-fn record(rover: &mut Rover, args: &RecordArgs) -> Result<(), Failure> {
+fn record(rover: &mut Rover, recorder: &Recorder, args: &RecordArgs) -> Result<(), Failure> {
     let was_on = rover.link_kind() != LinkKind::Ble && !rover.read_sensors()?.is_blank();
     let end = args.duration.map(|d| Instant::now() + d);
     let period = Duration::from_secs_f64(1.0 / args.rate);
@@ -109,7 +109,7 @@ fn record(rover: &mut Rover, args: &RecordArgs) -> Result<(), Failure> {
                 return Ok(());
             }
             match telemetry.next() {
-                Some(Ok(_)) => {}
+                Some(Ok(_)) => recorder.record_link_if_due(telemetry.rover().stats()),
                 Some(Err(e)) => return Err(Failure::Sdk(e)),
                 None => return Ok(()),
             }

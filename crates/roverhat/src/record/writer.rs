@@ -360,6 +360,13 @@ impl Recorder {
         self.lock().link(stats, ns(SystemTime::now()), true);
     }
 
+    /// Writes `stats` if a second has passed since the link statistics
+    /// were last written (answers write them the same way), for links
+    /// where readings come without commands (BLE).
+    pub fn record_link_if_due(&self, stats: &LinkStats) {
+        self.lock().link(stats, ns(SystemTime::now()), false);
+    }
+
     /// Ends the current chunk and flushes it to the file.
     pub fn flush(&self) {
         self.lock().flush();
