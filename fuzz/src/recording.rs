@@ -200,6 +200,25 @@ fn complete() -> Vec<u8> {
     w.finish()
 }
 
+/// `full` with the first record inside its first chunk claiming the whole
+/// chunk: the MCAP reader's own arithmetic overflowed on such a record
+/// (found by this target), so the reader must stop before that chunk.
+fn chunk_overrun(full: &[u8]) -> Vec<u8> {
+    let mut b = full.to_vec();
+    let u64_at = |b: &[u8], at: usize| u64::from_le_bytes(b[at..at + 8].try_into().unwrap());
+    let header_len = u64_at(&b, 9) as usize;
+    let chunk = 8 + 9 + header_len;
+    assert_eq!(
+        b[chunk], 0x06,
+        "the first record after the header is a chunk"
+    );
+    let body = chunk + 9;
+    let records_len = u64_at(&b, body + 32);
+    let first = body + 40;
+    b[first + 1..first + 9].copy_from_slice(&records_len.to_le_bytes());
+    b
+}
+
 /// The committed seeds of `fuzz/seeds/recording_reader/`: name and bytes.
 #[must_use]
 pub fn seeds() -> Vec<(&'static str, Vec<u8>)> {
@@ -211,7 +230,9 @@ pub fn seeds() -> Vec<(&'static str, Vec<u8>)> {
     foreign.put("/camera/image", "raw", 0, b"\x00\x01\x02");
     let mut bad_json = Writer::new();
     bad_json.put(schema::TELEMETRY, "json", 0, b"{\"source\":");
+    let overrun = chunk_overrun(&full);
     vec![
+        ("chunk_overrun", overrun),
         ("complete", full),
         ("cut", cut),
         ("header_only", header_only),
@@ -252,6 +273,8 @@ mod tests {
         assert!(cut.truncated().is_some());
         assert!(cut.entries().len() < full.entries().len());
         assert!(ok("header_only").is_err());
+        // Stops before the damaged first chunk: nothing is left.
+        assert!(ok("chunk_overrun").is_err());
         assert!(ok("foreign").is_err());
         assert!(ok("bad_json").is_err());
     }

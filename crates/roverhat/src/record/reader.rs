@@ -173,20 +173,24 @@ impl Recording {
         if !bytes.starts_with(mcap::MAGIC) {
             return Err(ReadError::NotMcap);
         }
-        let stream = mcap::MessageStream::new_with_options(bytes, Options::IgnoreEndMagic.into())
+        // Only whole, consistent records go to the MCAP reader (see
+        // `sound_prefix`); what follows is the part a crash cut off.
+        let (sound, damage) = sound_prefix(bytes);
+        let data = bytes.get(..sound).unwrap_or(bytes);
+        let stream = mcap::MessageStream::new_with_options(data, Options::IgnoreEndMagic.into())
             .map_err(|e| ReadError::Damaged {
-            reason: e.to_string(),
-        })?;
+                reason: e.to_string(),
+            })?;
         let mut entries = Vec::new();
         let mut foreign: BTreeMap<String, u64> = BTreeMap::new();
-        let mut truncated = None;
+        let mut truncated = damage;
         let opened = Instant::now();
         let mut first_ns: Option<u64> = None;
         for message in stream {
             let message = match message {
                 Ok(m) => m,
                 Err(e) => {
-                    truncated = Some(e.to_string());
+                    truncated.get_or_insert_with(|| e.to_string());
                     break;
                 }
             };
@@ -316,5 +320,87 @@ impl Recording {
         let first = self.entries.iter().map(|e| e.log_time_ns).min()?;
         let last = self.entries.iter().map(|e| e.log_time_ns).max()?;
         Some((first, last))
+    }
+}
+
+/// Record opcodes the prefix check looks at.
+const OP_CHUNK: u8 = 0x06;
+const OP_DATA_END: u8 = 0x0F;
+/// An opcode and a record length.
+const RECORD_HEAD: usize = 9;
+
+fn u64_at(bytes: &[u8], at: usize) -> Option<u64> {
+    let b: [u8; 8] = bytes.get(at..at.checked_add(8)?)?.try_into().ok()?;
+    Some(u64::from_le_bytes(b))
+}
+
+fn u32_at(bytes: &[u8], at: usize) -> Option<u32> {
+    let b: [u8; 4] = bytes.get(at..at.checked_add(4)?)?.try_into().ok()?;
+    Some(u32::from_le_bytes(b))
+}
+
+/// Where the record starting at `at` ends, if it fits in `bytes`.
+fn record_end(bytes: &[u8], at: usize) -> Option<usize> {
+    let len = usize::try_from(u64_at(bytes, at.checked_add(1)?)?).ok()?;
+    let end = at.checked_add(RECORD_HEAD)?.checked_add(len)?;
+    (end <= bytes.len()).then_some(end)
+}
+
+/// Whether an uncompressed chunk's records all fit inside it (a
+/// compressed one is left to the MCAP reader, which has no decompressor
+/// here and says so).
+fn chunk_is_sound(body: &[u8]) -> bool {
+    // start time, end time, uncompressed size (u64 each), CRC (u32), then
+    // the compression's name and the records' length.
+    let Some(name_len) = u32_at(body, 28).and_then(|n| usize::try_from(n).ok()) else {
+        return false;
+    };
+    let Some(records_at) = 32usize.checked_add(name_len).and_then(|p| p.checked_add(8)) else {
+        return false;
+    };
+    if name_len != 0 {
+        return records_at <= body.len();
+    }
+    let Some(len) = u64_at(body, 32).and_then(|n| usize::try_from(n).ok()) else {
+        return false;
+    };
+    let Some(records) = records_at
+        .checked_add(len)
+        .and_then(|end| body.get(records_at..end))
+    else {
+        return false;
+    };
+    let mut at = 0;
+    while at < records.len() {
+        match record_end(records, at) {
+            Some(end) => at = end,
+            None => return false,
+        }
+    }
+    true
+}
+
+/// The longest start of `bytes` (magic included) made of whole records
+/// whose uncompressed chunks hold whole records, up to the data end
+/// record; and, when it stops short of that, why. A file cut by a crash
+/// ends in a partial chunk; the MCAP reader must not see it, as a record
+/// that claims more than its chunk holds can upset it.
+fn sound_prefix(bytes: &[u8]) -> (usize, Option<String>) {
+    let mut at = mcap::MAGIC.len();
+    loop {
+        if at >= bytes.len() {
+            return (at.min(bytes.len()), None);
+        }
+        let Some(end) = record_end(bytes, at) else {
+            return (at, Some(format!("the record at byte {at} is cut short")));
+        };
+        let opcode = bytes.get(at).copied().unwrap_or(0);
+        if opcode == OP_CHUNK && !chunk_is_sound(bytes.get(at + RECORD_HEAD..end).unwrap_or(&[])) {
+            return (at, Some(format!("the chunk at byte {at} is damaged")));
+        }
+        at = end;
+        if opcode == OP_DATA_END {
+            return (at, None);
+        }
     }
 }
