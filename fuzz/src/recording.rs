@@ -219,6 +219,14 @@ fn chunk_overrun(full: &[u8]) -> Vec<u8> {
     b
 }
 
+/// `full` with its header's profile string claiming 4 GiB: the MCAP
+/// reader allocated that much before looking (found by this target).
+fn header_overlong(full: &[u8]) -> Vec<u8> {
+    let mut b = full.to_vec();
+    b[17..21].copy_from_slice(&0xFFFF_FFFCu32.to_le_bytes());
+    b
+}
+
 /// The committed seeds of `fuzz/seeds/recording_reader/`: name and bytes.
 #[must_use]
 pub fn seeds() -> Vec<(&'static str, Vec<u8>)> {
@@ -231,8 +239,10 @@ pub fn seeds() -> Vec<(&'static str, Vec<u8>)> {
     let mut bad_json = Writer::new();
     bad_json.put(schema::TELEMETRY, "json", 0, b"{\"source\":");
     let overrun = chunk_overrun(&full);
+    let overlong = header_overlong(&full);
     vec![
         ("chunk_overrun", overrun),
+        ("header_overlong", overlong),
         ("complete", full),
         ("cut", cut),
         ("header_only", header_only),
@@ -275,6 +285,7 @@ mod tests {
         assert!(ok("header_only").is_err());
         // Stops before the damaged first chunk: nothing is left.
         assert!(ok("chunk_overrun").is_err());
+        assert!(ok("header_overlong").is_err());
         assert!(ok("foreign").is_err());
         assert!(ok("bad_json").is_err());
     }

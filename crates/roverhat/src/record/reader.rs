@@ -174,13 +174,12 @@ impl Recording {
             return Err(ReadError::NotMcap);
         }
         // Only whole, consistent records go to the MCAP reader (see
-        // `sound_prefix`); what follows is the part a crash cut off.
-        let (sound, damage) = sound_prefix(bytes);
-        let data = bytes.get(..sound).unwrap_or(bytes);
-        let stream = mcap::MessageStream::new_with_options(data, Options::IgnoreEndMagic.into())
+        // `sound_records`); what follows is the part a crash cut off.
+        let (data, damage, compressed) = sound_records(bytes);
+        let stream = mcap::MessageStream::new_with_options(&data, Options::IgnoreEndMagic.into())
             .map_err(|e| ReadError::Damaged {
-                reason: e.to_string(),
-            })?;
+            reason: e.to_string(),
+        })?;
         let mut entries = Vec::new();
         let mut foreign: BTreeMap<String, u64> = BTreeMap::new();
         let mut truncated = damage;
@@ -261,11 +260,22 @@ impl Recording {
                     channels: foreign.into_keys().collect(),
                 });
             }
+            if compressed > 0 {
+                return Err(ReadError::Damaged {
+                    reason: format!(
+                        "its {compressed} chunks are compressed (zstd or lz4); recordings are \
+                         written uncompressed and this reader has no decompressor"
+                    ),
+                });
+            }
             return Err(ReadError::Damaged {
                 reason: truncated.unwrap_or_else(|| {
                     String::from("the file holds no messages (cut off before its first chunk?)")
                 }),
             });
+        }
+        if truncated.is_none() && compressed > 0 {
+            truncated = Some(format!("{compressed} compressed chunks were skipped"));
         }
         if truncated.is_none() && !bytes.ends_with(mcap::MAGIC) {
             truncated = Some(String::from("the file has no footer"));
@@ -323,84 +333,180 @@ impl Recording {
     }
 }
 
-/// Record opcodes the prefix check looks at.
+// ---- what the MCAP reader is given -------------------------------------
+
+const OP_HEADER: u8 = 0x01;
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
 const OP_CHUNK: u8 = 0x06;
 const OP_DATA_END: u8 = 0x0F;
-/// An opcode and a record length.
-const RECORD_HEAD: usize = 9;
 
-fn u64_at(bytes: &[u8], at: usize) -> Option<u64> {
-    let b: [u8; 8] = bytes.get(at..at.checked_add(8)?)?.try_into().ok()?;
-    Some(u64::from_le_bytes(b))
+/// A reader over a record's fields that never reads past its end.
+struct Fields<'a> {
+    bytes: &'a [u8],
+    at: usize,
 }
 
-fn u32_at(bytes: &[u8], at: usize) -> Option<u32> {
-    let b: [u8; 4] = bytes.get(at..at.checked_add(4)?)?.try_into().ok()?;
-    Some(u32::from_le_bytes(b))
-}
-
-/// Where the record starting at `at` ends, if it fits in `bytes`.
-fn record_end(bytes: &[u8], at: usize) -> Option<usize> {
-    let len = usize::try_from(u64_at(bytes, at.checked_add(1)?)?).ok()?;
-    let end = at.checked_add(RECORD_HEAD)?.checked_add(len)?;
-    (end <= bytes.len()).then_some(end)
-}
-
-/// Whether an uncompressed chunk's records all fit inside it (a
-/// compressed one is left to the MCAP reader, which has no decompressor
-/// here and says so).
-fn chunk_is_sound(body: &[u8]) -> bool {
-    // start time, end time, uncompressed size (u64 each), CRC (u32), then
-    // the compression's name and the records' length.
-    let Some(name_len) = u32_at(body, 28).and_then(|n| usize::try_from(n).ok()) else {
-        return false;
-    };
-    let Some(records_at) = 32usize.checked_add(name_len).and_then(|p| p.checked_add(8)) else {
-        return false;
-    };
-    if name_len != 0 {
-        return records_at <= body.len();
+impl<'a> Fields<'a> {
+    fn new(bytes: &'a [u8]) -> Fields<'a> {
+        Fields { bytes, at: 0 }
     }
-    let Some(len) = u64_at(body, 32).and_then(|n| usize::try_from(n).ok()) else {
-        return false;
+
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let end = self.at.checked_add(n)?;
+        let out = self.bytes.get(self.at..end)?;
+        self.at = end;
+        Some(out)
+    }
+
+    fn u32(&mut self) -> Option<u32> {
+        Some(u32::from_le_bytes(self.take(4)?.try_into().ok()?))
+    }
+
+    fn u64(&mut self) -> Option<u64> {
+        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
+    }
+
+    /// A string or byte array with a `u32` length before it.
+    fn prefixed(&mut self) -> Option<&'a [u8]> {
+        let n = usize::try_from(self.u32()?).ok()?;
+        self.take(n)
+    }
+
+    fn rest(&self) -> &'a [u8] {
+        self.bytes.get(self.at..).unwrap_or(&[])
+    }
+
+    /// The next record: opcode and body.
+    fn record(&mut self) -> Option<(u8, &'a [u8])> {
+        let op = *self.take(1)?.first()?;
+        let len = usize::try_from(self.u64()?).ok()?;
+        Some((op, self.take(len)?))
+    }
+}
+
+/// Whether every length inside a header, schema, channel or message
+/// record stays inside it (the MCAP reader allocates what a length says
+/// before it looks).
+fn record_is_sound(op: u8, body: &[u8]) -> bool {
+    let mut f = Fields::new(body);
+    let ok = match op {
+        OP_HEADER => f.prefixed().and_then(|_| f.prefixed()).is_some(),
+        OP_SCHEMA => f
+            .take(2)
+            .and_then(|_| f.prefixed())
+            .and_then(|_| f.prefixed())
+            .and_then(|_| f.prefixed())
+            .is_some(),
+        OP_CHANNEL => {
+            let fixed = f
+                .take(4)
+                .and_then(|_| f.prefixed())
+                .and_then(|_| f.prefixed());
+            match fixed.and_then(|_| f.prefixed()) {
+                Some(map) => {
+                    let mut m = Fields::new(map);
+                    while !m.rest().is_empty() {
+                        if m.prefixed().and_then(|_| m.prefixed()).is_none() {
+                            return false;
+                        }
+                    }
+                    true
+                }
+                None => false,
+            }
+        }
+        OP_MESSAGE => f.take(2 + 4 + 8 + 8).is_some(),
+        _ => false,
     };
-    let Some(records) = records_at
-        .checked_add(len)
-        .and_then(|end| body.get(records_at..end))
-    else {
-        return false;
-    };
-    let mut at = 0;
-    while at < records.len() {
-        match record_end(records, at) {
-            Some(end) => at = end,
-            None => return false,
+    ok
+}
+
+/// What the records of an uncompressed chunk are, if they are all sound:
+/// schemas, channels and messages only.
+fn chunk_records(body: &[u8]) -> Result<Option<&[u8]>, ()> {
+    let mut f = Fields::new(body);
+    // start and end times, then the uncompressed size and CRC.
+    f.take(16).ok_or(())?;
+    let size = f.u64().ok_or(())?;
+    f.take(4).ok_or(())?;
+    let compression = f.prefixed().ok_or(())?;
+    let len = usize::try_from(f.u64().ok_or(())?).map_err(|_| ())?;
+    let records = f.take(len).ok_or(())?;
+    if !compression.is_empty() {
+        return Ok(None);
+    }
+    if u64::try_from(records.len()).ok() != Some(size) {
+        return Err(());
+    }
+    let mut r = Fields::new(records);
+    while !r.rest().is_empty() {
+        let (op, inner) = r.record().ok_or(())?;
+        if !matches!(op, OP_SCHEMA | OP_CHANNEL | OP_MESSAGE) || !record_is_sound(op, inner) {
+            return Err(());
         }
     }
-    true
+    Ok(Some(records))
 }
 
-/// The longest start of `bytes` (magic included) made of whole records
-/// whose uncompressed chunks hold whole records, up to the data end
-/// record; and, when it stops short of that, why. A file cut by a crash
-/// ends in a partial chunk; the MCAP reader must not see it, as a record
-/// that claims more than its chunk holds can upset it.
-fn sound_prefix(bytes: &[u8]) -> (usize, Option<String>) {
-    let mut at = mcap::MAGIC.len();
+/// What the MCAP reader is given: the magic, then the data section's
+/// header, schema, channel and message records and uncompressed chunks,
+/// each checked to hold together, up to the data end record or the first
+/// record that does not (a file cut by a crash ends in a partial chunk).
+/// Other records (indexes, attachments, metadata) are left out, as are
+/// compressed chunks (no decompressor is built in; counted). Returns the
+/// bytes, why they stop short of the data end (if they do), and how many
+/// compressed chunks were left out.
+fn sound_records(bytes: &[u8]) -> (Vec<u8>, Option<String>, usize) {
+    let mut out = mcap::MAGIC.to_vec();
+    let mut f = Fields::new(bytes.get(mcap::MAGIC.len()..).unwrap_or(&[]));
+    let mut compressed = 0;
     loop {
-        if at >= bytes.len() {
-            return (at.min(bytes.len()), None);
+        let at = f.at + mcap::MAGIC.len();
+        if f.rest().is_empty() {
+            return (
+                out,
+                Some(String::from("the file ends without its data end record")),
+                compressed,
+            );
         }
-        let Some(end) = record_end(bytes, at) else {
-            return (at, Some(format!("the record at byte {at} is cut short")));
+        let start = f.at;
+        let Some((op, body)) = f.record() else {
+            return (
+                out,
+                Some(format!("the record at byte {at} is cut short")),
+                compressed,
+            );
         };
-        let opcode = bytes.get(at).copied().unwrap_or(0);
-        if opcode == OP_CHUNK && !chunk_is_sound(bytes.get(at + RECORD_HEAD..end).unwrap_or(&[])) {
-            return (at, Some(format!("the chunk at byte {at} is damaged")));
-        }
-        at = end;
-        if opcode == OP_DATA_END {
-            return (at, None);
+        let whole = f.bytes.get(start..f.at).unwrap_or(&[]);
+        match op {
+            OP_DATA_END => {
+                out.extend_from_slice(whole);
+                return (out, None, compressed);
+            }
+            OP_CHUNK => match chunk_records(body) {
+                Ok(Some(_)) => out.extend_from_slice(whole),
+                Ok(None) => compressed += 1,
+                Err(()) => {
+                    return (
+                        out,
+                        Some(format!("the chunk at byte {at} is damaged")),
+                        compressed,
+                    )
+                }
+            },
+            OP_HEADER | OP_SCHEMA | OP_CHANNEL | OP_MESSAGE => {
+                if !record_is_sound(op, body) {
+                    return (
+                        out,
+                        Some(format!("the record at byte {at} is damaged")),
+                        compressed,
+                    );
+                }
+                out.extend_from_slice(whole);
+            }
+            _ => {}
         }
     }
 }
