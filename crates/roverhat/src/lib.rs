@@ -69,8 +69,11 @@ pub mod ble;
 pub mod client;
 pub mod deadman;
 mod error;
+pub mod observe;
 mod pairer;
 pub mod reading;
+#[cfg(feature = "mcap")]
+pub mod record;
 pub mod rto;
 #[cfg(feature = "sim")]
 pub mod sim;

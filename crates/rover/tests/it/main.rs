@@ -19,5 +19,6 @@ mod drive;
 mod fleet;
 mod network;
 mod qemu;
+mod record;
 mod session;
 mod sim;

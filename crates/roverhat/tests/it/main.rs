@@ -16,6 +16,8 @@ mod ble;
 mod ble_telemetry;
 mod deadman;
 mod hardware;
+#[cfg(feature = "mcap")]
+mod record;
 mod sim;
 mod tcp;
 mod uart;
