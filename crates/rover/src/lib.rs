@@ -72,6 +72,7 @@ pub mod link;
 pub mod output;
 pub mod ping;
 pub mod ports;
+pub mod serve;
 pub mod session;
 pub mod sim;
 pub mod teleop;
@@ -341,6 +342,8 @@ pub enum TopCommand {
     Dashboard(dashboard::DashboardArgs),
     /// Drive from the keyboard (or a game controller), with a dead-man refresh
     Teleop(teleop::TeleopArgs),
+    /// Web dashboard and phone teleop, and a hub others reach with --server
+    Serve(serve::ServeArgs),
     /// Bluetooth LE tools
     #[cfg(feature = "ble")]
     #[command(subcommand)]
@@ -423,6 +426,7 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
         }
         TopCommand::Dashboard(args) => dashboard::run(args, link, json, con),
         TopCommand::Teleop(args) => teleop::run(args, link, json, con),
+        TopCommand::Serve(args) => serve::run(args, link, json, con),
         #[cfg(feature = "ble")]
         TopCommand::Ble(cmd) => ble::run(cmd, json, con),
         TopCommand::Frame(cmd) => {

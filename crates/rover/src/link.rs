@@ -69,6 +69,14 @@ pub struct LinkArgs {
     #[arg(long, global = true, help_heading = "Link")]
     pub sim: bool,
 
+    /// The board of a `rover serve` hub, e.g. http://127.0.0.1:8080 (token from --token or ROVER_TOKEN)
+    #[arg(long, global = true, value_name = "URL", help_heading = "Link")]
+    pub server: Option<String>,
+
+    /// The token of `rover serve` (its own, or the hub's for --server) [env: ROVER_TOKEN]
+    #[arg(long, global = true, value_name = "TOKEN", help_heading = "Link")]
+    pub token: Option<String>,
+
     /// How long each attempt waits for the board's answer (e.g. 50ms, 0.2s) [default: 50ms]
     #[arg(
         long,
@@ -94,6 +102,8 @@ pub enum LinkChoice {
     Tcp(String),
     /// The in-process twin.
     Sim,
+    /// A `rover serve` hub's URL.
+    Server(String),
     /// Bluetooth LE: empty for the first board advertising the service,
     /// else a name or an address.
     #[cfg(feature = "ble")]
@@ -127,6 +137,9 @@ impl LinkArgs {
         }
         if self.sim {
             v.push("--sim");
+        }
+        if self.server.is_some() {
+            v.push("--server");
         }
         v
     }
@@ -170,6 +183,9 @@ impl LinkArgs {
         }
         if self.sim {
             return Ok(LinkChoice::Sim);
+        }
+        if let Some(url) = &self.server {
+            return Ok(LinkChoice::Server(url.clone()));
         }
         Err(Failure::Usage(no_link_message(&ports::list())))
     }
@@ -220,6 +236,12 @@ impl LinkArgs {
             }
             #[cfg(feature = "ble")]
             LinkChoice::Ble(target) => Rover::over_ble(open_ble(&target)?),
+            LinkChoice::Server(url) => {
+                let rover = crate::serve::open_server(&url, self.token.as_deref())?;
+                // The hub retries on its side: wait for its answer.
+                let wait = self.timeout.unwrap_or(crate::serve::SERVER_TIMEOUT);
+                return Ok((rover.with_config(config.timeout(wait)), None));
+            }
         };
         Ok((rover.with_config(config), twin))
     }
@@ -294,6 +316,7 @@ pub fn no_link_message(found: &[ports::PortInfo]) -> String {
         m.push_str("  (Bluetooth LE needs rover built with the cargo feature `ble`)\n");
     }
     m.push_str("  --sim           the digital twin, in-process (`rover demo` shows it driving)\n");
+    m.push_str("  --server URL    the board of a `rover serve` hub (token: --token or ROVER_TOKEN)\n");
     m.push_str("`rover ports` lists serial ports with their USB details.");
     m
 }

@@ -7,7 +7,9 @@
 //!
 //! - [`serial`]: a serial port (the Pi's UART, a USB adapter), 115200 8N1;
 //! - [`tcp`]: a TCP connection, such as the simulator's `rover sim --tcp ADDR`;
-//! - [`memory`]: an in-memory pair of ends, for tests and in-process devices.
+//! - [`memory`]: an in-memory pair of ends, for tests and in-process devices;
+//! - `server` (cargo feature `server`): the board of a `rover serve` hub,
+//!   over its WebSocket.
 //!
 //! # Implementing a transport
 //!
@@ -39,6 +41,8 @@ use std::time::Instant;
 
 pub mod memory;
 pub mod serial;
+#[cfg(feature = "server")]
+pub mod server;
 pub mod tcp;
 
 pub use memory::MemoryTransport;
