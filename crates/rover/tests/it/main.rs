@@ -17,5 +17,6 @@ mod cli;
 mod device;
 mod drive;
 mod qemu;
+mod serve;
 mod session;
 mod sim;
