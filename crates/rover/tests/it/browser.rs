@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, Stdio};
 use std::time::{Duration, Instant};
 
-use fantoccini::actions::{InputSource, MouseActions, PointerAction, MOUSE_BUTTON_LEFT};
+use fantoccini::actions::{InputSource, MouseActions, PointerAction, TouchActions, MOUSE_BUTTON_LEFT};
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::Value;
 
@@ -242,14 +242,24 @@ fn the_dashboard_in_chromium() {
         release(&c).await;
         assert!(wait_trace(&trace, Duration::from_millis(400), |m| !moving(m)).is_some(), "letting go did not stop");
 
-        // STOP stops at once, while the stick is still held.
+        // STOP stops at once, pressed by a second finger while the stick
+        // is still held.
         drag(&c).await;
         assert!(wait_trace(&trace, Duration::from_secs(2), moving).is_some());
+        let stop = c.find(Locator::Css("#stop")).await.unwrap();
+        let finger = TouchActions::new("finger".into())
+            .then(PointerAction::MoveToElement { element: stop, duration: None, x: 0, y: 0 })
+            .then(PointerAction::Down { button: MOUSE_BUTTON_LEFT })
+            .then(PointerAction::Up { button: MOUSE_BUTTON_LEFT });
         let t0 = Instant::now();
-        c.find(Locator::Css("#stop")).await.unwrap().click().await.unwrap();
+        c.perform_actions(finger).await.unwrap();
         let took = wait_trace(&trace, Duration::from_secs(1), |m| !moving(m));
         let took = took.map(|_| t0.elapsed());
+        assert_eq!(text(&c, "#sent").await, "STOP");
         assert!(took.is_some_and(|t| t < Duration::from_millis(150)), "STOP took {took:?}");
+        // And it stays stopped while the stick is held.
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(last_motors(&trace), Some([0; 4]));
         release(&c).await;
 
         if let Some(dir) = &shots {
