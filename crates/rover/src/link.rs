@@ -316,7 +316,9 @@ pub fn no_link_message(found: &[ports::PortInfo]) -> String {
         m.push_str("  (Bluetooth LE needs rover built with the cargo feature `ble`)\n");
     }
     m.push_str("  --sim           the digital twin, in-process (`rover demo` shows it driving)\n");
-    m.push_str("  --server URL    the board of a `rover serve` hub (token: --token or ROVER_TOKEN)\n");
+    m.push_str(
+        "  --server URL    the board of a `rover serve` hub (token: --token or ROVER_TOKEN)\n",
+    );
     m.push_str("`rover ports` lists serial ports with their USB details.");
     m
 }

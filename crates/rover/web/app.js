@@ -133,6 +133,8 @@ function onStatus(s) {
     ["latency p99", fmt(st.latency_p99_ms, 2) + " ms"],
     ["drive timeout", s.drive_timeout_ms + " ms"],
   ];
+  if (s.ble_role) rows.push(["BLE role", s.ble_role]);
+  if (s.leds) rows.push(["LEDs", s.leds.join(" ")]);
   const body = $("stats").tBodies[0];
   body.replaceChildren(...rows.map(([k, v]) => {
     const tr = document.createElement("tr");

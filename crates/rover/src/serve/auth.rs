@@ -127,7 +127,10 @@ pub async fn require_token(State(token): State<Token>, request: Request, next: N
     };
     let mut response = next.run(request).await;
     if found == Carried::Query {
-        let cookie = format!("{COOKIE}={}; Path=/; HttpOnly; SameSite=Strict", token.as_str());
+        let cookie = format!(
+            "{COOKIE}={}; Path=/; HttpOnly; SameSite=Strict",
+            token.as_str()
+        );
         if let Ok(v) = HeaderValue::from_str(&cookie) {
             response.headers_mut().append(SET_COOKIE, v);
         }
@@ -198,7 +201,10 @@ mod tests {
         assert_eq!(carried(&t, &h, None), None);
         assert_eq!(carried(&t, &h, Some("x=1&token=abc")), Some(Carried::Query));
         assert_eq!(carried(&t, &h, Some("token=abd")), None);
-        h.insert(COOKIE_HEADER, HeaderValue::from_static("a=1; rover_token=abc"));
+        h.insert(
+            COOKIE_HEADER,
+            HeaderValue::from_static("a=1; rover_token=abc"),
+        );
         assert_eq!(carried(&t, &h, None), Some(Carried::Header));
         let mut h = HeaderMap::new();
         h.insert(AUTHORIZATION, HeaderValue::from_static("Bearer abc"));

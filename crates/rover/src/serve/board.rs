@@ -69,7 +69,10 @@ pub type Shared = Arc<Mutex<Snapshot>>;
 /// data as consistent as it was).
 #[must_use]
 pub fn snapshot(shared: &Shared) -> Snapshot {
-    shared.lock().unwrap_or_else(PoisonError::into_inner).clone()
+    shared
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .clone()
 }
 
 fn update(shared: &Shared, f: impl FnOnce(&mut Snapshot)) {

@@ -59,7 +59,10 @@ pub struct ServeArgs {
 /// # Errors
 /// A token with characters a URL would have to escape.
 pub fn given_token(flag: Option<&str>) -> Result<Option<Token>, String> {
-    match flag.map(str::to_owned).or_else(|| std::env::var(TOKEN_ENV).ok()) {
+    match flag
+        .map(str::to_owned)
+        .or_else(|| std::env::var(TOKEN_ENV).ok())
+    {
         Some(t) => Token::new(&t).map(Some),
         None => Ok(None),
     }
@@ -94,7 +97,12 @@ pub fn run(args: &ServeArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>)
     }
 }
 
-fn serve(args: &ServeArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>) -> Result<(), Failure> {
+fn serve(
+    args: &ServeArgs,
+    link: &LinkArgs,
+    json: bool,
+    con: &mut Console<'_>,
+) -> Result<(), Failure> {
     let addr: SocketAddr = args.http.parse().map_err(|_| {
         Failure::Usage(format!(
             "--http {}: not an address; give IP:PORT such as {DEFAULT_ADDR} or 0.0.0.0:8080",
@@ -106,7 +114,7 @@ fn serve(args: &ServeArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
         None => Token::random().map_err(Failure::Usage)?,
     };
     let tls = tls_config(args)?;
-    let rover = link.open()?;
+    let (rover, twin) = link.open_watched()?;
     crate::interrupt::install();
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -114,7 +122,7 @@ fn serve(args: &ServeArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
         .map_err(|e| Failure::Usage(format!("cannot start the web server: {e}")))?;
     let (jobs, queue) = mpsc::channel();
     let (shared, board) = board::start(rover, queue);
-    let state = routes::AppState::new(token.clone(), jobs, shared);
+    let state = routes::AppState::new(token.clone(), jobs, shared).with_twin(twin);
     let listener = runtime
         .block_on(tokio::net::TcpListener::bind(addr))
         .map_err(|e| Failure::Usage(format!("cannot listen on {addr}: {e}")))?;
@@ -122,7 +130,10 @@ fn serve(args: &ServeArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
     let scheme = if tls.is_some() { "https" } else { "http" };
     let url = format!("{scheme}://{local}/?token={}", token.as_str());
     if json {
-        con.print(&format!("{}\n", serde_json::json!({ "url": url, "addr": local.to_string() })));
+        con.print(&format!(
+            "{}\n",
+            serde_json::json!({ "url": url, "addr": local.to_string() })
+        ));
     } else {
         con.print(&format!("rover serve: {url}\n"));
     }
@@ -164,7 +175,9 @@ async fn interrupted() {
 }
 
 #[cfg(feature = "tls")]
-fn tls_config(args: &ServeArgs) -> Result<Option<std::sync::Arc<tokio_rustls::rustls::ServerConfig>>, Failure> {
+fn tls_config(
+    args: &ServeArgs,
+) -> Result<Option<std::sync::Arc<tokio_rustls::rustls::ServerConfig>>, Failure> {
     match (&args.tls_cert, &args.tls_key) {
         (Some(cert), Some(key)) => tls::config(cert, key).map(Some).map_err(Failure::Usage),
         _ => Ok(None),

@@ -27,6 +27,7 @@ use axum::routing::{get, post};
 use axum::{middleware, Json, Router};
 use roverhat::protocol::accumulator::{CommandAccumulator, Feed};
 use roverhat::protocol::frame::{ResponseFrame, SensorBlock};
+use roverhat::sim::{Color, Role, SimHandle, TwinView};
 use roverhat::{Error, ResponseCode};
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
@@ -55,6 +56,8 @@ pub struct AppState {
     pub driver: Arc<Mutex<Option<u64>>>,
     /// The next client id.
     next_client: Arc<AtomicU64>,
+    /// The in-process twin behind the link (`--sim`): its LEDs and BLE role.
+    twin: Option<SimHandle>,
 }
 
 impl AppState {
@@ -67,7 +70,20 @@ impl AppState {
             shared,
             driver: Arc::new(Mutex::new(None)),
             next_client: Arc::new(AtomicU64::new(1)),
+            twin: None,
         }
+    }
+
+    /// Shows the state of `twin`, the board behind the link, in the status.
+    #[must_use]
+    pub fn with_twin(mut self, twin: Option<SimHandle>) -> AppState {
+        self.twin = twin;
+        self
+    }
+
+    fn status(&self, snapshot: &Snapshot) -> Value {
+        let view = self.twin.as_ref().map(SimHandle::view);
+        status_json(snapshot, self.driver(), view.as_ref())
     }
 
     fn driver(&self) -> Option<u64> {
@@ -117,19 +133,21 @@ pub fn router(state: AppState) -> Router {
 }
 
 fn asset(kind: &'static str, body: &'static str) -> Response {
-    (
-        [(CONTENT_TYPE, kind), (CACHE_CONTROL, "no-store")],
-        body,
-    )
-        .into_response()
+    ([(CONTENT_TYPE, kind), (CACHE_CONTROL, "no-store")], body).into_response()
 }
 
 async fn index() -> Response {
-    asset("text/html; charset=utf-8", include_str!("../../web/index.html"))
+    asset(
+        "text/html; charset=utf-8",
+        include_str!("../../web/index.html"),
+    )
 }
 
 async fn app_js() -> Response {
-    asset("text/javascript; charset=utf-8", include_str!("../../web/app.js"))
+    asset(
+        "text/javascript; charset=utf-8",
+        include_str!("../../web/app.js"),
+    )
 }
 
 async fn app_css() -> Response {
@@ -151,9 +169,10 @@ pub fn reading_json(snapshot: &Snapshot) -> Value {
     }
 }
 
-/// The status as JSON.
+/// The status as JSON; `twin` is the board itself when it is the
+/// in-process twin (the UART does not tell the LEDs or the BLE role).
 #[must_use]
-pub fn status_json(snapshot: &Snapshot, driver: Option<u64>) -> Value {
+pub fn status_json(snapshot: &Snapshot, driver: Option<u64>, twin: Option<&TwinView>) -> Value {
     let s = &snapshot.stats;
     let ms = |d: Option<Duration>| d.map(|d| d.as_secs_f64() * 1000.0);
     json!({
@@ -174,10 +193,19 @@ pub fn status_json(snapshot: &Snapshot, driver: Option<u64>) -> Value {
         },
         "telemetry": snapshot.telemetry,
         "throttles": snapshot.throttles,
-        "csa_full_scale_a": snapshot.gains.map(|g| g.full_scale_amps()),
-        // Not visible over the UART: the LEDs and the BLE role.
-        "ble_role": Value::Null,
-        "leds": Value::Null,
+        "csa_full_scale_a": twin
+            .map_or(snapshot.gains, |v| v.settings.gains)
+            .map(|g| g.full_scale_amps()),
+        "ble_role": twin.map(|v| match v.role {
+            Role::Central => "central",
+            Role::Peripheral => "peripheral",
+        }),
+        "leds": twin.map(|v| v.leds.0.map(|c| match c {
+            Color::Off => "off",
+            Color::Blue => "blue",
+            Color::Green => "green",
+            Color::Cyan => "cyan",
+        })),
         "driver": driver,
         "drive_timeout_ms": board::DRIVE_TIMEOUT.as_millis(),
     })
@@ -188,7 +216,7 @@ async fn reading(State(state): State<AppState>) -> Json<Value> {
 }
 
 async fn status(State(state): State<AppState>) -> Json<Value> {
-    Json(status_json(&board::snapshot(&state.shared), state.driver()))
+    Json(state.status(&board::snapshot(&state.shared)))
 }
 
 /// The body of `POST /api/command`.
@@ -227,7 +255,10 @@ fn answer_json(id: roverhat::CommandId, answer: board::Answer) -> Response {
     }
 }
 
-async fn command(State(state): State<AppState>, body: Result<Json<CommandBody>, axum::extract::rejection::JsonRejection>) -> Response {
+async fn command(
+    State(state): State<AppState>,
+    body: Result<Json<CommandBody>, axum::extract::rejection::JsonRejection>,
+) -> Response {
     let Ok(Json(body)) = body else {
         return bad_request("the body must be JSON: {\"command\": \"throttle 1=50\"}");
     };
@@ -242,7 +273,11 @@ async fn command(State(state): State<AppState>, body: Result<Json<CommandBody>, 
 }
 
 fn bad_request(message: &str) -> Response {
-    (StatusCode::BAD_REQUEST, Json(json!({ "ok": false, "error": message }))).into_response()
+    (
+        StatusCode::BAD_REQUEST,
+        Json(json!({ "ok": false, "error": message })),
+    )
+        .into_response()
 }
 
 async fn kill(State(state): State<AppState>) -> Response {
@@ -258,7 +293,11 @@ fn forbidden_origin() -> Response {
         .into_response()
 }
 
-async fn ws(State(state): State<AppState>, headers: HeaderMap, upgrade: WebSocketUpgrade) -> Response {
+async fn ws(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    upgrade: WebSocketUpgrade,
+) -> Response {
     if !auth::origin_allowed(&headers) {
         return forbidden_origin();
     }
@@ -304,7 +343,13 @@ impl DriveAxes {
     #[must_use]
     #[allow(clippy::cast_possible_truncation)]
     pub fn sides(&self) -> (i32, i32) {
-        let p = |v: f64| if v.is_finite() { v.clamp(-100.0, 100.0).round() as i32 } else { 0 };
+        let p = |v: f64| {
+            if v.is_finite() {
+                v.clamp(-100.0, 100.0).round() as i32
+            } else {
+                0
+            }
+        };
         match *self {
             DriveAxes::Tank { left, right } => (p(left), p(right)),
             DriveAxes::Arcade { forward, turn } => {
@@ -317,7 +362,9 @@ impl DriveAxes {
 async fn dashboard_socket(state: AppState, mut socket: WebSocket) {
     let me = state.next_client.fetch_add(1, Ordering::Relaxed);
     let _ = socket
-        .send(Message::Text(json!({ "hello": { "client": me } }).to_string().into()))
+        .send(Message::Text(
+            json!({ "hello": { "client": me } }).to_string().into(),
+        ))
         .await;
     let mut tick = tokio::time::interval(PUSH_PERIOD);
     loop {
@@ -326,7 +373,7 @@ async fn dashboard_socket(state: AppState, mut socket: WebSocket) {
                 let snap = board::snapshot(&state.shared);
                 let msg = json!({
                     "reading": reading_json(&snap),
-                    "status": status_json(&snap, state.driver()),
+                    "status": state.status(&snap),
                     "you": me,
                 });
                 if socket.send(Message::Text(msg.to_string().into())).await.is_err() {
@@ -375,7 +422,9 @@ fn on_message(state: &AppState, me: u64, text: &str) -> Option<Value> {
                 mine = *d == Some(me);
             });
             if !mine {
-                return Some(json!({ "error": "another client holds the drive; take it over first" }));
+                return Some(
+                    json!({ "error": "another client holds the drive; take it over first" }),
+                );
             }
             let (l, r) = axes.sides();
             let _ = state.jobs.send(Job::Drive(l, r));
@@ -405,7 +454,11 @@ fn on_message(state: &AppState, me: u64, text: &str) -> Option<Value> {
     }
 }
 
-async fn uart(State(state): State<AppState>, headers: HeaderMap, upgrade: WebSocketUpgrade) -> Response {
+async fn uart(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    upgrade: WebSocketUpgrade,
+) -> Response {
     if !auth::origin_allowed(&headers) {
         return forbidden_origin();
     }
@@ -464,5 +517,8 @@ async fn uart_socket(state: AppState, mut socket: WebSocket) {
 /// The keys of a JSON object, for tests of the field names.
 #[must_use]
 pub fn keys(v: &Value) -> Vec<String> {
-    v.as_object().map_or_else(Vec::new, |m: &Map<String, Value>| m.keys().cloned().collect())
+    v.as_object()
+        .map_or_else(Vec::new, |m: &Map<String, Value>| {
+            m.keys().cloned().collect()
+        })
 }

@@ -14,7 +14,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, Stdio};
 use std::time::{Duration, Instant};
 
-use fantoccini::actions::{InputSource, MouseActions, PointerAction, TouchActions, MOUSE_BUTTON_LEFT};
+use fantoccini::actions::{
+    InputSource, MouseActions, PointerAction, TouchActions, MOUSE_BUTTON_LEFT,
+};
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::Value;
 
@@ -31,7 +33,11 @@ impl Drop for Kid {
 }
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 fn find(tool: &str, env: &str) -> PathBuf {
@@ -53,7 +59,16 @@ fn find(tool: &str, env: &str) -> PathBuf {
 /// The twin on TCP with its trace in `trace`; returns its address.
 fn twin(trace: &Path) -> (Kid, String) {
     let mut child = Process::new(env!("CARGO_BIN_EXE_rover"))
-        .args(["sim", "--tcp", "127.0.0.1:0", "--nvm", ":memory:", "--seed", "7", "--trace"])
+        .args([
+            "sim",
+            "--tcp",
+            "127.0.0.1:0",
+            "--nvm",
+            ":memory:",
+            "--seed",
+            "7",
+            "--trace",
+        ])
         .arg(trace)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -61,7 +76,10 @@ fn twin(trace: &Path) -> (Kid, String) {
         .unwrap();
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let banner = lines.next().unwrap().unwrap();
-    let addr = banner.strip_prefix("tcp: ").unwrap_or_else(|| panic!("{banner}")).to_owned();
+    let addr = banner
+        .strip_prefix("tcp: ")
+        .unwrap_or_else(|| panic!("{banner}"))
+        .to_owned();
     (Kid(child), addr)
 }
 
@@ -76,7 +94,10 @@ fn serve(twin: &str) -> (Kid, String) {
         .unwrap();
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let banner = lines.next().unwrap().unwrap();
-    let url = banner.strip_prefix("rover serve: ").unwrap_or_else(|| panic!("{banner}")).to_owned();
+    let url = banner
+        .strip_prefix("rover serve: ")
+        .unwrap_or_else(|| panic!("{banner}"))
+        .to_owned();
     assert_eq!(url, format!("http://{http}/?token={TOKEN}"));
     (Kid(child), url)
 }
@@ -87,7 +108,12 @@ fn motors(trace: &Path) -> Vec<(f64, [i64; 4])> {
         .iter()
         .filter(|e| e["event"] == "motors")
         .map(|e| {
-            let t: Vec<i64> = e["throttle"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
+            let t: Vec<i64> = e["throttle"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_i64().unwrap())
+                .collect();
             (e["t_ms"].as_f64().unwrap(), [t[0], t[1], t[2], t[3]])
         })
         .collect()
@@ -96,7 +122,16 @@ fn motors(trace: &Path) -> Vec<(f64, [i64; 4])> {
 fn events(trace: &Path) -> Vec<Value> {
     let text = std::fs::read_to_string(trace).unwrap_or_default();
     // The last line may be half written.
-    text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
+    text.lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+/// The trace's last events, for failure messages.
+fn tail(trace: &Path) -> String {
+    let evs = events(trace);
+    let from = evs.len().saturating_sub(16);
+    evs[from..].iter().map(|e| format!("\n  {e}")).collect()
 }
 
 fn last_motors(trace: &Path) -> Option<[i64; 4]> {
@@ -120,7 +155,10 @@ fn moving(m: [i64; 4]) -> bool {
 }
 
 async fn browser(driver_port: u16) -> Client {
-    let profile = std::env::temp_dir().join(format!("rover-chromium-{}-{driver_port}", std::process::id()));
+    let profile = std::env::temp_dir().join(format!(
+        "rover-chromium-{}-{driver_port}",
+        std::process::id()
+    ));
     let chromium = find("chromium", "ROVER_CHROMIUM");
     let caps = serde_json::json!({
         "goog:chromeOptions": {
@@ -134,12 +172,18 @@ async fn browser(driver_port: u16) -> Client {
             ],
         }
     });
-    let Value::Object(caps) = caps else { unreachable!() };
+    let Value::Object(caps) = caps else {
+        unreachable!()
+    };
     let connector = hyper_util::client::legacy::connect::HttpConnector::new();
     let url = format!("http://127.0.0.1:{driver_port}");
     let t0 = Instant::now();
     loop {
-        match ClientBuilder::new(connector.clone()).capabilities(caps.clone()).connect(&url).await {
+        match ClientBuilder::new(connector.clone())
+            .capabilities(caps.clone())
+            .connect(&url)
+            .await
+        {
             Ok(c) => return c,
             Err(e) if t0.elapsed() < Duration::from_secs(20) => {
                 let _ = e;
@@ -151,7 +195,12 @@ async fn browser(driver_port: u16) -> Client {
 }
 
 async fn text(c: &Client, css: &str) -> String {
-    c.find(Locator::Css(css)).await.unwrap().text().await.unwrap()
+    c.find(Locator::Css(css))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap()
 }
 
 async fn wait_text(c: &Client, css: &str, within: Duration, pred: impl Fn(&str) -> bool) -> String {
@@ -170,22 +219,41 @@ async fn wait_text(c: &Client, css: &str, within: Duration, pred: impl Fn(&str) 
 async fn drag(c: &Client) {
     let stick = c.find(Locator::Css("#stick")).await.unwrap();
     let actions = MouseActions::new("mouse".into())
-        .then(PointerAction::MoveToElement { element: stick, duration: None, x: 0, y: 0 })
-        .then(PointerAction::Down { button: MOUSE_BUTTON_LEFT })
-        .then(PointerAction::MoveBy { duration: Some(Duration::from_millis(100)), x: 30, y: -90 });
+        .then(PointerAction::MoveToElement {
+            element: stick,
+            duration: None,
+            x: 0,
+            y: 0,
+        })
+        .then(PointerAction::Down {
+            button: MOUSE_BUTTON_LEFT,
+        })
+        .then(PointerAction::MoveBy {
+            duration: Some(Duration::from_millis(100)),
+            x: 30,
+            y: -90,
+        });
     c.perform_actions(actions).await.unwrap();
 }
 
 async fn release(c: &Client) {
-    let actions = MouseActions::new("mouse".into()).then(PointerAction::Up { button: MOUSE_BUTTON_LEFT });
+    let actions = MouseActions::new("mouse".into()).then(PointerAction::Up {
+        button: MOUSE_BUTTON_LEFT,
+    });
     c.perform_actions(actions).await.unwrap();
     c.release_actions().await.unwrap();
 }
 
 async fn open_page(c: &Client, url: &str) {
     c.goto(url).await.unwrap();
-    let state = wait_text(c, "#link-state", Duration::from_secs(5), |t| t.starts_with("connected")).await;
-    assert!(state.starts_with("connected"), "the page did not connect: {state}");
+    let state = wait_text(c, "#link-state", Duration::from_secs(5), |t| {
+        t.starts_with("connected")
+    })
+    .await;
+    assert!(
+        state.starts_with("connected"),
+        "the page did not connect: {state}"
+    );
 }
 
 #[test]
@@ -202,16 +270,17 @@ fn the_dashboard_in_chromium() {
     let (mut server, url) = serve(&twin_addr);
     let base = url.split('?').next().unwrap().to_owned();
     let driver_port = free_port();
-    let _driver = Kid(
-        Process::new(driver)
-            .arg(format!("--port={driver_port}"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
+    let _driver = Kid(Process::new(driver)
+        .arg(format!("--port={driver_port}"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap());
     let shots = std::env::var_os("ROVER_SCREENSHOTS").map(PathBuf::from);
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
         let c = browser(driver_port).await;
 
@@ -222,7 +291,10 @@ fn the_dashboard_in_chromium() {
 
         // With it: the page connects and the readings change.
         open_page(&c, &url).await;
-        let first = wait_text(&c, "#accel-value", Duration::from_secs(3), |t| !t.is_empty()).await;
+        let first = wait_text(&c, "#accel-value", Duration::from_secs(3), |t| {
+            !t.is_empty()
+        })
+        .await;
         assert_eq!(first.split(' ').count(), 3, "{first}");
         let later = wait_text(&c, "#gyro-value", Duration::from_secs(3), |t| !t.is_empty()).await;
         let changed = wait_text(&c, "#gyro-value", Duration::from_secs(3), |t| t != later).await;
@@ -231,7 +303,10 @@ fn the_dashboard_in_chromium() {
 
         // Dragging the joystick moves the twin's motors; the page shows it.
         drag(&c).await;
-        assert!(wait_trace(&trace, Duration::from_secs(2), moving).is_some(), "the drag moved no motor");
+        assert!(
+            wait_trace(&trace, Duration::from_secs(2), moving).is_some(),
+            "the drag moved no motor"
+        );
         let bar = wait_text(&c, "#throttle-1-text", Duration::from_secs(2), |t| t != "0").await;
         assert_ne!(bar, "0");
         assert_eq!(text(&c, "#driver").await, "you drive");
@@ -240,7 +315,10 @@ fn the_dashboard_in_chromium() {
             std::fs::write(dir.join("serve-desktop.png"), c.screenshot().await.unwrap()).unwrap();
         }
         release(&c).await;
-        assert!(wait_trace(&trace, Duration::from_millis(400), |m| !moving(m)).is_some(), "letting go did not stop");
+        assert!(
+            wait_trace(&trace, Duration::from_millis(400), |m| !moving(m)).is_some(),
+            "letting go did not stop"
+        );
 
         // STOP stops at once, pressed by a second finger while the stick
         // is still held.
@@ -248,15 +326,28 @@ fn the_dashboard_in_chromium() {
         assert!(wait_trace(&trace, Duration::from_secs(2), moving).is_some());
         let stop = c.find(Locator::Css("#stop")).await.unwrap();
         let finger = TouchActions::new("finger".into())
-            .then(PointerAction::MoveToElement { element: stop, duration: None, x: 0, y: 0 })
-            .then(PointerAction::Down { button: MOUSE_BUTTON_LEFT })
-            .then(PointerAction::Up { button: MOUSE_BUTTON_LEFT });
+            .then(PointerAction::MoveToElement {
+                element: stop,
+                duration: None,
+                x: 0,
+                y: 0,
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            });
         let t0 = Instant::now();
         c.perform_actions(finger).await.unwrap();
         let took = wait_trace(&trace, Duration::from_secs(1), |m| !moving(m));
         let took = took.map(|_| t0.elapsed());
         assert_eq!(text(&c, "#sent").await, "STOP");
-        assert!(took.is_some_and(|t| t < Duration::from_millis(150)), "STOP took {took:?}");
+        assert!(
+            took.is_some_and(|t| t < Duration::from_millis(150)),
+            "STOP took {took:?}: {}",
+            tail(&trace)
+        );
         // And it stays stopped while the stick is held.
         std::thread::sleep(Duration::from_millis(300));
         assert_eq!(last_motors(&trace), Some([0; 4]));
@@ -278,11 +369,18 @@ fn the_dashboard_in_chromium() {
         drag(&c).await;
         assert!(wait_trace(&trace, Duration::from_secs(2), moving).is_some());
         std::thread::sleep(Duration::from_millis(300));
-        assert!(last_motors(&trace).is_some_and(moving), "still driving before the close");
+        assert!(
+            last_motors(&trace).is_some_and(moving),
+            "still driving before the close"
+        );
         let t0 = Instant::now();
         c.close_window().await.unwrap();
-        let took = wait_trace(&trace, Duration::from_secs(1), |m| m == [0; 4]).map(|_| t0.elapsed());
-        assert!(took.is_some_and(|t| t <= Duration::from_millis(300)), "closing the tab stopped after {took:?}");
+        let took =
+            wait_trace(&trace, Duration::from_secs(1), |m| m == [0; 4]).map(|_| t0.elapsed());
+        assert!(
+            took.is_some_and(|t| t <= Duration::from_millis(300)),
+            "closing the tab stopped after {took:?}"
+        );
         c.switch_to_window(keeper.handle).await.unwrap();
 
         // The server SIGKILLed while a browser drives: the board stops the
@@ -293,7 +391,10 @@ fn the_dashboard_in_chromium() {
         std::thread::sleep(Duration::from_millis(300));
         server.0.kill().unwrap();
         let _ = server.0.wait();
-        assert!(wait_trace(&trace, Duration::from_secs(1), |m| m == [0; 4]).is_some(), "the motors kept running");
+        assert!(
+            wait_trace(&trace, Duration::from_secs(1), |m| m == [0; 4]).is_some(),
+            "the motors kept running"
+        );
         let evs = events(&trace);
         let last_drive = evs
             .iter()
@@ -303,9 +404,15 @@ fn the_dashboard_in_chromium() {
             .unwrap();
         let (stop_at, _) = *motors(&trace).iter().rev().find(|m| m.1 == [0; 4]).unwrap();
         let gap = stop_at - last_drive;
-        assert!(gap > 0.0 && gap <= 250.0 + 15.0, "stopped {gap} ms after the last drive");
+        assert!(
+            gap > 0.0 && gap <= 250.0 + 15.0,
+            "stopped {gap} ms after the last drive"
+        );
         // The page sees the server go.
-        let state = wait_text(&c, "#link-state", Duration::from_secs(3), |t| t == "server lost").await;
+        let state = wait_text(&c, "#link-state", Duration::from_secs(3), |t| {
+            t == "server lost"
+        })
+        .await;
         assert_eq!(state, "server lost");
         let _ = c.close().await;
     });

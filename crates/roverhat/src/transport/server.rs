@@ -119,8 +119,9 @@ impl ServerTransport {
         let mut request = format!("ws://{host}{UART_PATH}")
             .into_client_request()
             .map_err(|e| Error::Usage(format!("--server {url}: {e}")))?;
-        let bearer = HeaderValue::from_str(&format!("Bearer {token}"))
-            .map_err(|_| Error::Usage(String::from("the token holds characters a header cannot")))?;
+        let bearer = HeaderValue::from_str(&format!("Bearer {token}")).map_err(|_| {
+            Error::Usage(String::from("the token holds characters a header cannot"))
+        })?;
         request.headers_mut().insert("authorization", bearer);
         let (ws, _) = tungstenite::client(request, stream).map_err(|e| {
             let why = match &e {
@@ -157,7 +158,10 @@ impl ServerTransport {
             )),
             Ok(_) => Ok(true),
             Err(tungstenite::Error::Io(e))
-                if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) =>
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) =>
             {
                 Ok(false)
             }
@@ -211,8 +215,14 @@ mod tests {
 
     #[test]
     fn urls() {
-        assert_eq!(authority("http://127.0.0.1:8080").unwrap(), "127.0.0.1:8080");
-        assert_eq!(authority("http://pi.local:80/?token=x").unwrap(), "pi.local:80");
+        assert_eq!(
+            authority("http://127.0.0.1:8080").unwrap(),
+            "127.0.0.1:8080"
+        );
+        assert_eq!(
+            authority("http://pi.local:80/?token=x").unwrap(),
+            "pi.local:80"
+        );
         assert_eq!(authority("127.0.0.1:8080").unwrap(), "127.0.0.1:8080");
         assert!(authority("https://pi:443").is_err());
         assert!(authority("http://pi").is_err());
