@@ -32,6 +32,11 @@ pub fn config(cert: &Path, key: &Path) -> Result<Arc<ServerConfig>, String> {
     }
     let key = PrivateKeyDer::from_pem_file(key)
         .map_err(|e| format!("--tls-key {}: {e}", key.display()))?;
+    // ring rather than aws-lc-rs: it builds with a C compiler alone (no
+    // cmake), which matters on a Raspberry Pi; rustls marks it deprecated
+    // for lacking post-quantum key exchange, which this LAN link can do
+    // without.
+    #[allow(deprecated)]
     let provider = Arc::new(tokio_rustls::rustls::crypto::ring::default_provider());
     ServerConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()

@@ -154,11 +154,7 @@ fn moving(m: [i64; 4]) -> bool {
     m.iter().any(|&t| t != 0)
 }
 
-async fn browser(driver_port: u16) -> Client {
-    let profile = std::env::temp_dir().join(format!(
-        "rover-chromium-{}-{driver_port}",
-        std::process::id()
-    ));
+async fn browser(driver_port: u16, profile: &Path) -> Client {
     let chromium = find("chromium", "ROVER_CHROMIUM");
     let caps = serde_json::json!({
         "goog:chromeOptions": {
@@ -265,6 +261,8 @@ fn the_dashboard_in_chromium() {
     let driver = find("chromedriver", "ROVER_CHROMEDRIVER");
     let dir = std::env::temp_dir().join(format!("rover-browser-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
+    // The trace and the fresh browser profile go, pass or fail.
+    let _cleanup = RemoveDir(dir.clone());
     let trace = dir.join("trace.jsonl");
     let (_twin, twin_addr) = twin(&trace);
     let (mut server, url) = serve(&twin_addr);
@@ -282,7 +280,7 @@ fn the_dashboard_in_chromium() {
         .build()
         .unwrap();
     rt.block_on(async {
-        let c = browser(driver_port).await;
+        let c = browser(driver_port, &dir.join("profile")).await;
 
         // Without the token: the 401 page and nothing else.
         c.goto(&base).await.unwrap();
@@ -416,5 +414,13 @@ fn the_dashboard_in_chromium() {
         assert_eq!(state, "server lost");
         let _ = c.close().await;
     });
-    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A directory removed when dropped.
+struct RemoveDir(PathBuf);
+
+impl Drop for RemoveDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
