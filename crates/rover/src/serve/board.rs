@@ -12,7 +12,6 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use roverhat::protocol::command::{Command, CsaGain, Switch, Throttle, TimedThrottle, Timeout};
-use roverhat::protocol::ids::CommandId;
 use roverhat::{Error, LinkStats, Reading, Reply, Rover};
 use tokio::sync::oneshot;
 
@@ -35,9 +34,12 @@ pub enum Job {
     /// A request of the vocabulary (`POST /api/command`, a `--server`
     /// link's frame).
     Request(Request, oneshot::Sender<Answer>),
-    /// Left and right side throttles, percent, as one Set All Motor
-    /// Throttles (Finite) with [`DRIVE_TIMEOUT`] on each motor.
-    Drive(i32, i32),
+    /// Left and right side throttles, percent, asked for at the instant
+    /// given: one Set All Motor Throttles (Finite) with [`DRIVE_TIMEOUT`] on
+    /// each motor. A drive still queued after [`DRIVE_TIMEOUT`] (the link
+    /// was slow or gone) is dropped: it would have ended by now, and
+    /// replaying it would move the rover on a stale stick.
+    Drive(i32, i32, Instant),
     /// Kill All Motors, answered when `Some`.
     Kill(Option<oneshot::Sender<Answer>>),
 }
@@ -136,7 +138,8 @@ fn do_job(rover: &mut Rover, job: Job, shared: &Shared) {
             }
             finish(shared, rover, r, Some(answer));
         }
-        Job::Drive(left, right) => {
+        Job::Drive(_, _, asked) if asked.elapsed() > DRIVE_TIMEOUT => {}
+        Job::Drive(left, right, _) => {
             let command = drive_command(left, right);
             let r = rover.send(command);
             if r.is_ok() {
@@ -232,12 +235,41 @@ pub fn drive_command(left: i32, right: i32) -> Command {
 /// A sender of jobs, as the web handlers hold it.
 pub type Jobs = Sender<Job>;
 
-/// The command id a job sends, for messages.
-#[must_use]
-pub fn job_id(job: &Job) -> CommandId {
-    match job {
-        Job::Request(r, _) => r.command_id(),
-        Job::Drive(..) => CommandId::SetAllFinite,
-        Job::Kill(_) => CommandId::KillAll,
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use roverhat::sim::{SimHandle, TwinConfig};
+
+    #[test]
+    fn a_drive_holds_250_ms_on_each_side() {
+        let Command::SetAllFinite(m) = drive_command(150, -40) else {
+            panic!("not 0x0014");
+        };
+        assert_eq!(m.map(|t| t.throttle.get()), [100, -40, 100, -40]);
+        assert!(m.iter().all(|t| t.timeout == Timeout::millis(250).unwrap()));
+    }
+
+    #[test]
+    fn stale_drives_are_dropped() {
+        let sim = SimHandle::new(TwinConfig::default()).unwrap();
+        let rover = Rover::new(sim.transport()).with_config(sim.client_config());
+        let (jobs, queue) = std::sync::mpsc::channel();
+        let (shared, board) = start(rover, queue);
+        let stale = Instant::now()
+            .checked_sub(Duration::from_millis(300))
+            .unwrap();
+        jobs.send(Job::Drive(50, 50, stale)).unwrap();
+        assert!(sim
+            .wait_for(Duration::from_millis(200), |v| v.throttles != [0; 4])
+            .is_none());
+        jobs.send(Job::Drive(50, 50, Instant::now())).unwrap();
+        assert!(sim
+            .wait_for(Duration::from_millis(200), |v| v.throttles == [50; 4])
+            .is_some());
+        assert_eq!(snapshot(&shared).throttles, [50; 4]);
+        // The last sender gone: the thread kills the motors and ends.
+        drop(jobs);
+        board.join().unwrap();
+        assert_eq!(sim.view().throttles, [0; 4]);
     }
 }

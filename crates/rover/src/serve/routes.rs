@@ -16,7 +16,7 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::State;
@@ -427,7 +427,7 @@ fn on_message(state: &AppState, me: u64, text: &str) -> Option<Value> {
                 );
             }
             let (l, r) = axes.sides();
-            let _ = state.jobs.send(Job::Drive(l, r));
+            let _ = state.jobs.send(Job::Drive(l, r, Instant::now()));
             None
         }
         ClientMessage::Take => {
