@@ -137,6 +137,13 @@ fn serve(
     } else {
         con.print(&format!("rover serve: {url}\n"));
     }
+    if local.ip().is_unspecified() {
+        con.note(&format!(
+            "note: {} listens on every interface; open the URL with this machine's name or \
+             address in its place\n",
+            local.ip()
+        ));
+    }
     if !local.ip().is_loopback() && tls.is_none() {
         con.note(&format!(
             "warning: {local} is reachable from the network and the link is not encrypted: \

@@ -346,6 +346,16 @@ fn the_dashboard_in_chromium() {
             "STOP took {took:?}: {}",
             tail(&trace)
         );
+        // On the board's side it was the Kill (0x0007) that stopped them,
+        // not the drive's own timeout running out.
+        let evs = events(&trace);
+        let (stop_at, _) = *motors(&trace).iter().rev().find(|m| m.1 == [0; 4]).unwrap();
+        let killed = evs.iter().any(|e| {
+            e["event"] == "response"
+                && e["command_id"] == 7
+                && (e["t_ms"].as_f64().unwrap() - stop_at).abs() < 2.0
+        });
+        assert!(killed, "no Kill at {stop_at} ms: {}", tail(&trace));
         // And it stays stopped while the stick is held.
         std::thread::sleep(Duration::from_millis(300));
         assert_eq!(last_motors(&trace), Some([0; 4]));
