@@ -347,6 +347,8 @@ pub enum TopCommand {
     Bridge(cmd::bridge::BridgeArgs),
     /// Every rover on an MQTT broker, live; `send NAME|all COMMAND`, `drive NAME L R`
     Fleet(cmd::fleet::FleetArgs),
+    /// Web dashboard and phone teleop, and a hub others reach with --server
+    Serve(cmd::serve::ServeArgs),
     /// Bluetooth LE tools
     #[cfg(feature = "ble")]
     #[command(subcommand)]
@@ -434,6 +436,7 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
         TopCommand::Teleop(args) => teleop::run(args, link, json, con),
         TopCommand::Bridge(args) => cmd::bridge::run(args, link, json, con),
         TopCommand::Fleet(args) => cmd::fleet::run(args, link, json, con),
+        TopCommand::Serve(args) => cmd::serve::run(args, link, json, con),
         #[cfg(feature = "ble")]
         TopCommand::Ble(cmd) => ble::run(cmd, json, con),
         TopCommand::Frame(cmd) => {

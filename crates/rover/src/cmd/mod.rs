@@ -20,6 +20,7 @@ pub mod plot;
 pub mod ports;
 pub mod record;
 pub mod replay;
+pub mod serve;
 pub mod sim;
 pub mod sim_record;
 pub mod simfleet;

@@ -12,6 +12,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod browser;
 mod busy;
 mod cli;
 mod device;
@@ -20,5 +21,6 @@ mod fleet;
 mod network;
 mod qemu;
 mod record;
+mod serve;
 mod session;
 mod sim;

@@ -8,7 +8,9 @@
 //! - [`serial`]: a serial port (the Pi's UART, a USB adapter), 115200 8N1;
 //! - [`tcp`]: a TCP connection, such as the simulator's `rover sim --tcp ADDR`;
 //! - `tls` (cargo feature `tls`): TLS over TCP, for ser2net's TLS accepter;
-//! - [`memory`]: an in-memory pair of ends, for tests and in-process devices.
+//! - [`memory`]: an in-memory pair of ends, for tests and in-process devices;
+//! - `server` (cargo feature `server`): the board of a `rover serve` hub,
+//!   over its WebSocket.
 //!
 //! # Implementing a transport
 //!
@@ -41,6 +43,8 @@ use std::time::Instant;
 mod busy;
 pub mod memory;
 pub mod serial;
+#[cfg(feature = "server")]
+pub mod server;
 pub mod tcp;
 #[cfg(feature = "tls")]
 pub mod tls;
