@@ -29,6 +29,7 @@
 //! | 16 | `NvmMode` | one byte (see [`NvmMode`]) |
 //! | 17 | `Stale` | µs, 2 bytes LE: later inputs carry a timestamp this much in the past |
 //! | 18 | `Sensors` | one byte, odd makes every sensor read fail |
+//! | 19 | `HostEncrypted` | one byte `i`: the link is encrypted with the key of host bond `i` modulo (bonds + 1); the last index, a host the board holds no bond with |
 //!
 //! Missing bytes at the end read as zero.
 //!
@@ -47,6 +48,12 @@
 //!   counts of accepted frames and checksum drops equal the observer's.
 //! - BLE Command Response notifications come only out of a Command write,
 //!   at most one, carrying the written command id.
+//! - D25: a Mailbox or Command write acts only when the core granted the
+//!   host access before it (encrypted link, bonded host); a refused write
+//!   changes neither the motors nor the answers and is counted in
+//!   `ble_refused`. A Peripheral-role bond outside the pairing window
+//!   leaves the host bonds as they were. At most four host bonds are kept.
+//!   A telemetry notification goes out only while access is granted.
 //! - After a BLE link loss (`Disconnected` while connected) and after a
 //!   power-on reset (`Output::Reset`), every motor is at zero.
 //! - Time: the core's `now` is the latest time given, never earlier; after
@@ -58,7 +65,8 @@ use std::collections::VecDeque;
 use arbitrary::{Arbitrary, Result, Unstructured};
 use roverhat_firmware::hal::{self, ErrorKind, ImuSample, Nvm, Parts, RamNvm};
 use roverhat_firmware::{
-    BleEvent, Bond, ButtonState, Counters, Device, Input, Instant, Notification, Output,
+    AddressKind, BleEvent, Bond, ButtonState, Counters, Device, HostAccess, Input, Instant,
+    Notification, Output, PeerAddress,
 };
 use roverhat_protocol::accumulator::{CommandAccumulator, Feed};
 use roverhat_protocol::ble::parse_command_write;
@@ -144,9 +152,12 @@ pub enum Op {
     Stale(u16),
     /// Sensors fail (true) or work.
     SensorsFail(bool),
+    /// The link is encrypted with the key of host bond `i` (modulo the
+    /// bonds + 1; the last index is an unknown host).
+    HostEncrypted(u8),
 }
 
-const OP_COUNT: u8 = 19;
+const OP_COUNT: u8 = 20;
 
 fn chunk<'a>(u: &mut Unstructured<'a>) -> Result<&'a [u8]> {
     let n = usize::from(u8::arbitrary(u)?).min(u.len());
@@ -184,7 +195,7 @@ impl<'a> Arbitrary<'a> for Op {
                 for b in peer.iter_mut().chain(key.iter_mut()) {
                     *b = u8::arbitrary(u)?;
                 }
-                Op::BondStored(Bond { peer, key })
+                Op::BondStored(Bond::new(peer, key))
             }
             8 => Op::EncryptionUp,
             9 => Op::ScanStarted,
@@ -204,7 +215,8 @@ impl<'a> Arbitrary<'a> for Op {
             15 => Op::Reset,
             16 => Op::NvmMode(NvmMode::from_byte(u8::arbitrary(u)?)),
             17 => Op::Stale(le_u16(u)?),
-            _ => Op::SensorsFail(u8::arbitrary(u)? & 1 == 1),
+            18 => Op::SensorsFail(u8::arbitrary(u)? & 1 == 1),
+            _ => Op::HostEncrypted(u8::arbitrary(u)?),
         })
     }
 }
@@ -269,6 +281,7 @@ impl Op {
                 out.extend_from_slice(&us.to_le_bytes());
             }
             Op::SensorsFail(f) => out.extend_from_slice(&[18, u8::from(*f)]),
+            Op::HostEncrypted(i) => out.extend_from_slice(&[19, *i]),
         }
     }
 }
@@ -362,7 +375,7 @@ impl hal::CurrentSense for Stub {
 /// RAM NVM with a failure mode.
 #[derive(Debug)]
 pub struct FlakyNvm {
-    ram: RamNvm<256>,
+    ram: RamNvm<{ roverhat_firmware::settings::NVM_MIN_CAPACITY }>,
     mode: NvmMode,
 }
 
@@ -468,7 +481,13 @@ impl Harness {
                 Output::BleNotify(Notification::CommandResponse(r)) => {
                     d.ble_responses.push(r.command_id)
                 }
-                Output::BleNotify(Notification::Telemetry(_)) => {}
+                Output::BleNotify(Notification::Telemetry(_)) => {
+                    assert_eq!(
+                        self.dev.host_access(),
+                        HostAccess::Granted,
+                        "telemetry to a host without access (D25)"
+                    );
+                }
                 Output::Motors(m) => {
                     for t in m {
                         assert!((-100..=100).contains(&t.get()), "throttle {}", t.get());
@@ -575,8 +594,28 @@ impl Harness {
         self.timeouts();
         let was_connected = self.dev.ble_state().is_connected();
         let dropped = self.dev.counters().commands_dropped;
+        let before = self.dev.counters();
+        let access = self.dev.host_access();
+        let hosts = self.dev.settings().hosts;
+        let window = self.dev.pairing_open(self.stamp());
+        let motors = self.applied;
         self.dev.handle(self.stamp(), Input::Ble(event));
         let d = self.drain();
+        let after = self.dev.counters();
+        assert!(self.dev.settings().hosts.len() <= 4, "more than four host bonds");
+        let peripheral = self.dev.role() == roverhat_firmware::Role::Peripheral;
+        if matches!(event, BleEvent::MailboxWrite(_) | BleEvent::CommandWrite(_))
+            && peripheral
+            && was_connected
+            && access != HostAccess::Granted
+        {
+            assert!(d.ble_responses.is_empty(), "a refused write answered (D25)");
+            assert_eq!(self.applied, motors, "a refused write moved a motor (D25)");
+            assert_eq!(after.ble_refused, before.ble_refused + 1);
+        }
+        if matches!(event, BleEvent::BondStored(_)) && peripheral && !window {
+            assert_eq!(self.dev.settings().hosts, hosts, "a bond outside the window (D25)");
+        }
         assert!(d.uart.is_empty(), "a UART response to a BLE event");
         match event {
             BleEvent::CommandWrite(bytes) => {
@@ -589,6 +628,7 @@ impl Harness {
                     let c = self.dev.counters();
                     let answered_nothing = parse_command_write(bytes).is_err()
                         || !was_connected
+                        || access != HostAccess::Granted
                         || c.commands_dropped > dropped
                         || self.dev.role() == roverhat_firmware::Role::Central;
                     assert!(answered_nothing, "a BLE command went unanswered");
@@ -675,6 +715,21 @@ impl Harness {
             }
             Op::NvmMode(m) => self.dev.board_mut().nvm.mode = *m,
             Op::Stale(us) => self.stale = u64::from(*us),
+            Op::HostEncrypted(i) => {
+                let hosts = self.dev.settings().hosts;
+                let n = hosts.len() + 1;
+                let peer = match hosts.iter().nth(usize::from(*i) % n) {
+                    Some(b) => PeerAddress {
+                        kind: b.kind,
+                        addr: b.peer,
+                    },
+                    None => PeerAddress {
+                        kind: AddressKind::Random,
+                        addr: [0xEE, 0, 0, 0, 0, 0xC0],
+                    },
+                };
+                self.ble(BleEvent::HostEncrypted(peer));
+            }
             Op::SensorsFail(f) => {
                 let b = self.dev.board_mut();
                 b.imu.fail = *f;
@@ -782,10 +837,7 @@ pub fn seeds() -> Vec<(&'static str, Script)> {
                 ScanStarted,
                 ms(40),
                 Connected,
-                BondStored(Bond {
-                    peer: [2, 0x5E, 0x1F, 0xC0, 0xDE, 1],
-                    key: [0x42; 16],
-                }),
+                BondStored(Bond::new([2, 0x5E, 0x1F, 0xC0, 0xDE, 1], [0x42; 16])),
                 EncryptionUp,
                 Controller([0, 16384, 0, -32768]),
                 ms(10),
@@ -809,6 +861,11 @@ pub fn seeds() -> Vec<(&'static str, Script)> {
                 AdvertisingStarted,
                 ms(15),
                 Connected,
+                // Refused before pairing (D25), then bonded and encrypted.
+                MailboxWrite(vec![0x32, 0x9C]),
+                CommandWrite(vec![0x05, 0x00]),
+                BondStored(Bond::new([0x11, 0x22, 0x33, 0x44, 0x55, 0xC6], [0x3C; 16])),
+                HostEncrypted(0),
                 MailboxWrite(vec![0x32, 0x9C]),
                 CommandWrite(vec![0x05, 0x00]),
                 MailboxWrite(vec![1]),
@@ -819,6 +876,30 @@ pub fn seeds() -> Vec<(&'static str, Script)> {
                 MailboxWrite(vec![0; 21]),
                 Disconnected,
                 ms(1000),
+            ]),
+        ),
+        (
+            "peripheral_pairing_window",
+            Script(vec![
+                Sw1(true),
+                Reset,
+                ms(5),
+                AdvertisingStarted,
+                Connected,
+                BondStored(Bond::new([1, 2, 3, 4, 5, 6], [1; 16])),
+                HostEncrypted(0),
+                CommandWrite(vec![0x03, 0x00]),
+                Disconnected,
+                // The window closes 60 s after the reset: a new host's bond
+                // is refused, the known host still commands (D25).
+                Advance(60_000_000),
+                Connected,
+                BondStored(Bond::new([9, 9, 9, 9, 9, 9], [9; 16])),
+                HostEncrypted(1),
+                CommandWrite(vec![0x03, 0x00]),
+                HostEncrypted(0),
+                CommandWrite(vec![0x03, 0x00]),
+                Disconnected,
             ]),
         ),
         (

@@ -117,10 +117,10 @@ fn run(dev: &mut Device<Board>, rounds: u32) -> Counters {
             0 => Input::Ble(BleEvent::ScanStarted),
             1 => Input::Ble(BleEvent::AdvertisingStarted),
             2 => Input::Ble(BleEvent::Connected),
-            3 => Input::Ble(BleEvent::BondStored(Bond {
-                peer: [r as u8; 6],
-                key: [(r >> 8) as u8; 16],
-            })),
+            3 => Input::Ble(BleEvent::BondStored(Bond::new(
+                [r as u8; 6],
+                [(r >> 8) as u8; 16],
+            ))),
             4 => Input::Ble(BleEvent::EncryptionUp),
             5 => Input::Ble(BleEvent::MailboxWrite(&mailbox)),
             6 => Input::Ble(BleEvent::CommandWrite(&frame[4..6])),

@@ -2,11 +2,11 @@
 
 use crate::hal::{code_to_amps, Board, CurrentSense, Imu, ImuSample, Tof};
 use crate::io::{
-    BleAction, BleEvent, BleState, ButtonState, Deadlines, Input, Leds, Notification, NvmWrite,
-    Output, ResetCause, Role, StickReport, WriteOutcome,
+    BleAction, BleEvent, BleState, ButtonState, Deadlines, HostAccess, Input, Leds, Notification,
+    NvmWrite, Output, PeerAddress, ResetCause, Role, StickReport, WriteOutcome,
 };
 use crate::queue::Ring;
-use crate::settings::{self, Settings, SlotInfo};
+use crate::settings::{self, Bond, Settings, SlotInfo};
 use crate::time::{Duration, Instant};
 use crate::timers::{Timer, Timers};
 use crate::timing::Timing;
@@ -27,6 +27,9 @@ pub use crate::timing::{TELEMETRY_GAP_MS, TELEMETRY_PERIOD_MS};
 pub use roverhat_protocol::effect::{SETTINGS_RESET_MS, SYSTEM_RESET_MS};
 /// Delay before the radio is started again after it stopped without a link.
 pub const RADIO_RETRY_MS: u64 = 1000;
+/// How long after each power-on reset new Peripheral-role bonds are
+/// accepted (D25).
+pub const PAIRING_WINDOW_MS: u64 = 60_000;
 
 /// Where a command came from, and so where its response goes (D24).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -81,6 +84,11 @@ pub struct Counters {
     pub resets: u32,
     /// BLE events that did not fit the role or state.
     pub ble_ignored: u32,
+    /// Mailbox or Command writes refused for want of an encrypted link with
+    /// a bonded host (D25).
+    pub ble_refused: u32,
+    /// Host bonds refused because the pairing window had closed (D25).
+    pub bonds_refused: u32,
     /// Outputs lost because the queue was full (not reached in normal use).
     pub outputs_dropped: u32,
 }
@@ -170,6 +178,8 @@ pub struct Device<B: Board> {
     leds_dirty: bool,
     counters: Counters,
     timing: Timing,
+    boot: Instant,
+    host: Option<PeerAddress>,
 }
 
 impl<B: Board> Device<B> {
@@ -202,6 +212,8 @@ impl<B: Board> Device<B> {
             leds_dirty: false,
             counters: Counters::default(),
             timing: Timing::BOARD,
+            boot: now,
+            host: None,
         };
         dev.power_on_reset(ResetCause::PowerOn);
         dev
@@ -330,6 +342,38 @@ impl<B: Board> Device<B> {
     #[must_use]
     pub fn settings(&self) -> Settings {
         self.active
+    }
+
+    /// `true` while new Peripheral-role bonds are accepted: in that role,
+    /// during the first [`PAIRING_WINDOW_MS`] after the last power-on reset,
+    /// at `now` (or the latest time the device was given, if later) (D25).
+    /// A BLE stack asks this when a host connects and lets the host bond
+    /// only if it is `true`.
+    #[must_use]
+    pub fn pairing_open(&self, now: Instant) -> bool {
+        self.role == Role::Peripheral && now.max(self.now) < self.pairing_window_end()
+    }
+
+    /// When the pairing window of the last power-on reset closes (D25).
+    #[must_use]
+    pub fn pairing_window_end(&self) -> Instant {
+        self.boot + Duration::from_millis(PAIRING_WINDOW_MS)
+    }
+
+    /// Whether the connected host may write Mailbox and Command now (D25):
+    /// the answer a BLE stack gives a write (an ATT error "insufficient
+    /// authentication" unless [`HostAccess::Granted`]). The core applies the
+    /// same rule to the writes it is given.
+    #[must_use]
+    pub fn host_access(&self) -> HostAccess {
+        let bonded = self
+            .host
+            .is_some_and(|h| self.active.hosts.find(h.kind, h.addr).is_some());
+        if self.role == Role::Peripheral && self.ble.is_connected() && bonded {
+            HostAccess::Granted
+        } else {
+            HostAccess::InsufficientAuthentication
+        }
     }
 
     /// When the pending power-on reset happens, if one is pending (D10).
@@ -496,6 +540,8 @@ impl<B: Board> Device<B> {
         self.telemetry = Switch::Off;
         self.telemetry_index = 0;
         self.phase = Phase::Imu;
+        self.boot = self.now;
+        self.host = None;
 
         let loaded = settings::load(self.board.nvm());
         self.active = loaded.settings;
@@ -744,7 +790,7 @@ impl<B: Board> Device<B> {
     // ---- telemetry (D15) ---------------------------------------------------
 
     fn telemetry_active(&self) -> bool {
-        self.telemetry.is_on() && self.role == Role::Peripheral && self.ble.is_connected()
+        self.telemetry.is_on() && self.host_access() == HostAccess::Granted
     }
 
     fn update_telemetry_schedule(&mut self) {
@@ -836,6 +882,7 @@ impl<B: Board> Device<B> {
             BleEvent::Connected if !connected => {
                 self.timers.clear(Timer::RadioRetry);
                 self.mailbox = [0; MAILBOX_LEN];
+                self.host = None;
                 self.set_ble(BleState::Paired);
                 self.update_telemetry_schedule();
             }
@@ -849,9 +896,18 @@ impl<B: Board> Device<B> {
                     self.telemetry = Switch::Off;
                 }
                 self.sticks = StickReport::default();
+                self.host = None;
                 self.set_ble(BleState::Idle);
                 self.update_telemetry_schedule();
                 self.start_radio();
+            }
+            BleEvent::BondStored(bond) if !central && connected => self.host_bonded(bond),
+            BleEvent::HostEncrypted(peer) if !central && connected => {
+                self.host = Some(peer);
+                if let Some(bond) = self.active.hosts.find(peer.kind, peer.addr).copied() {
+                    self.remember_host(bond);
+                }
+                self.update_telemetry_schedule();
             }
             BleEvent::BondStored(bond) if central && connected => {
                 let mut new = self.stored;
@@ -867,6 +923,12 @@ impl<B: Board> Device<B> {
                 if central && matches!(self.ble, BleState::Paired | BleState::BondSaved) =>
             {
                 self.set_ble(BleState::Encrypted);
+            }
+            BleEvent::MailboxWrite(_) | BleEvent::CommandWrite(_)
+                if !central && connected && self.host_access() != HostAccess::Granted =>
+            {
+                // D25: nothing changes, not even the mailbox.
+                bump(&mut self.counters.ble_refused);
             }
             BleEvent::MailboxWrite(bytes) if !central && connected => {
                 match parse_mailbox_write(bytes) {
@@ -887,6 +949,30 @@ impl<B: Board> Device<B> {
             BleEvent::Controller(report) if central && connected => self.drive(report),
             _ => self.ignore(),
         }
+    }
+
+    /// D25: a host finished bonding.
+    fn host_bonded(&mut self, bond: Bond) {
+        if !self.pairing_open(self.now) {
+            bump(&mut self.counters.bonds_refused);
+            return;
+        }
+        self.remember_host(bond);
+        self.update_telemetry_schedule();
+    }
+
+    /// Makes `bond` the most recently used host bond, in NVM too, unless it
+    /// already is. The bond applies at once even if NVM refuses it (then it
+    /// lasts until the next power-on reset, counted in `nvm_failures`).
+    fn remember_host(&mut self, bond: Bond) {
+        if self.active.hosts.iter().next() == Some(&bond) {
+            return;
+        }
+        self.active.hosts.touch(bond);
+        let mut new = self.stored;
+        new.hosts.touch(bond);
+        // A failed write is counted by `store`; the link keeps the bond.
+        let _ = self.store(new);
     }
 
     /// D20: tank drive from the sticks through the stored dead zones.

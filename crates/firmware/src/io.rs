@@ -42,8 +42,20 @@
 //!   (RGB4 cyan); [`BleEvent::EncryptionUp`] then gives `Encrypted` (RGB4
 //!   blue). Reconnecting to an already bonded controller goes from `Paired`
 //!   straight to `Encrypted`. If the bond cannot be written to NVM the state
-//!   stays `Paired` (counted in `nvm_failures`). The Peripheral role has no bond states: there
-//!   these two events are ignored.
+//!   stays `Paired` (counted in `nvm_failures`). The Peripheral role has no
+//!   bond states on its LEDs: there `EncryptionUp` is ignored.
+//! - Peripheral role (D25): Mailbox and Command writes act only once the
+//!   link is encrypted with the key of a bonded host
+//!   ([`BleEvent::HostEncrypted`] naming a host the core holds a bond with);
+//!   before that they are refused and counted (`ble_refused`), and the
+//!   stack answers them with the ATT error "insufficient authentication"
+//!   ([`Device::host_access`](crate::Device::host_access)). Telemetry is
+//!   notified only to such a host. A [`BleEvent::BondStored`] is kept only
+//!   inside the pairing window, the first
+//!   [`PAIRING_WINDOW_MS`](crate::PAIRING_WINDOW_MS) after a power-on reset
+//!   ([`Device::pairing_open`](crate::Device::pairing_open)); later ones
+//!   are refused (`bonds_refused`). Up to four host bonds are kept, the
+//!   least recently used replaced first.
 //! - [`BleEvent::Disconnected`] stops every motor (D21), disables telemetry in
 //!   the Peripheral role (guide), returns to `Idle` and starts the radio
 //!   again at once.
@@ -55,7 +67,7 @@
 //! - A power-on reset with a link up first emits [`BleAction::Disconnect`];
 //!   a `Disconnected` that the stack reports for it afterwards is ignored.
 
-use crate::settings::Bond;
+use crate::settings::{AddressKind, Bond};
 use crate::time::Instant;
 use roverhat_protocol::ble::{CommandResponse, Telemetry};
 use roverhat_protocol::command::Throttle;
@@ -98,9 +110,14 @@ pub enum BleEvent<'a> {
     Connected,
     /// The link went down.
     Disconnected,
-    /// Central role: bonding with the controller finished; the core stores
-    /// the bond in NVM (D18).
+    /// Bonding finished; the core stores the bond in NVM (D18). Central
+    /// role: the controller's bond. Peripheral role: a host's bond, kept
+    /// only inside the pairing window (D25).
     BondStored(Bond),
+    /// Peripheral role: the link is now encrypted with the key of the host
+    /// whose identity address this is. It may write Mailbox and Command if
+    /// the core holds a bond with it (D25).
+    HostEncrypted(PeerAddress),
     /// Central role: the link is now encrypted.
     EncryptionUp,
     /// Peripheral role: the host wrote the Mailbox characteristic (1..=20
@@ -111,6 +128,25 @@ pub enum BleEvent<'a> {
     CommandWrite(&'a [u8]),
     /// Central role: a report from the game controller.
     Controller(StickReport),
+}
+
+/// The identity address of a BLE peer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct PeerAddress {
+    /// The type of the address.
+    pub kind: AddressKind,
+    /// The address, least significant byte first as on the air.
+    pub addr: [u8; 6],
+}
+
+/// Whether the connected host may write Mailbox and Command (D25).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum HostAccess {
+    /// The link is encrypted with the key of a bonded host.
+    Granted,
+    /// No host, or one not yet (or never) encrypted with a bonded key: a
+    /// write is refused with the ATT error "insufficient authentication".
+    InsufficientAuthentication,
 }
 
 /// The four stick axes of a game-controller report, raw int16.

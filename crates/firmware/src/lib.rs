@@ -41,7 +41,7 @@
 //! }
 //!
 //! # fn main() -> Result<(), roverhat_protocol::Error> {
-//! let board = Parts { imu: Still, tof: Still, current: Still, nvm: RamNvm::<128>::new() };
+//! let board = Parts { imu: Still, tof: Still, current: Still, nvm: RamNvm::<512>::new() };
 //! let mut dev = Device::new(board, Instant::ZERO, ButtonState::Released);
 //! while dev.poll_output().is_some() {} // reset, LEDs, start scanning
 //!
@@ -74,6 +74,9 @@
 //! - The settings store with two CRC-checked slots ([`settings`], D18).
 //! - BLE roles and LEDs (D19, see [`io`] for the event model) and driving
 //!   from a game controller (D20).
+//! - Pairing and bonding in the Peripheral role (D25): commands over BLE
+//!   only from a bonded host on an encrypted link, new bonds only in the
+//!   pairing window after each boot, four host bonds kept.
 //!
 //! # Choices the guide leaves open
 //!
@@ -130,13 +133,13 @@ mod timers;
 pub mod timing;
 
 pub use device::{
-    stick_throttle, Counters, Device, Link, Snapshot, OUTPUT_CAPACITY, RADIO_RETRY_MS,
-    SETTINGS_RESET_MS, SYSTEM_RESET_MS, TELEMETRY_GAP_MS, TELEMETRY_PERIOD_MS,
+    stick_throttle, Counters, Device, Link, Snapshot, OUTPUT_CAPACITY, PAIRING_WINDOW_MS,
+    RADIO_RETRY_MS, SETTINGS_RESET_MS, SYSTEM_RESET_MS, TELEMETRY_GAP_MS, TELEMETRY_PERIOD_MS,
 };
 pub use io::{
-    BleAction, BleEvent, BleState, ButtonState, Color, Deadlines, Input, Leds, Notification,
-    NvmWrite, Output, ResetCause, Role, StickReport, WriteOutcome,
+    BleAction, BleEvent, BleState, ButtonState, Color, Deadlines, HostAccess, Input, Leds,
+    Notification, NvmWrite, Output, PeerAddress, ResetCause, Role, StickReport, WriteOutcome,
 };
-pub use settings::{Bond, Settings};
+pub use settings::{AddressKind, Bond, HostBonds, Security, Settings};
 pub use time::{Duration, Instant};
 pub use timing::Timing;

@@ -14,6 +14,7 @@
 //! | controller on (Central role, scanning) | `Connected` | [`CONTROLLER_CONNECT_MS`] |
 //! | ... first pairing | `BondStored` ([`CONTROLLER_BOND`]) | [`BOND_MS`] more |
 //! | ... then | `EncryptionUp` | [`ENCRYPT_MS`] more |
+//! | ... the host pairs (D25) | `BondStored` ([`VIRTUAL_HOST`]) in the pairing window, then `HostEncrypted` | at once |
 //! | host or controller goes away | `Disconnected` | at once |
 //!
 //! So the Central role's LEDs go Idle, Scanning, Paired, Bond Saved,
@@ -48,12 +49,23 @@ pub const ENCRYPT_MS: u64 = 40;
 
 /// The bond the virtual game controller pairs with: a fixed, obviously
 /// fake address and key.
-pub const CONTROLLER_BOND: Bond = Bond {
-    peer: [0x02, 0x5E, 0x1F, 0xC0, 0xDE, 0x01],
-    key: [
+pub const CONTROLLER_BOND: Bond = Bond::new(
+    [0x02, 0x5E, 0x1F, 0xC0, 0xDE, 0x01],
+    [
         0x52, 0x6F, 0x76, 0x65, 0x72, 0x48, 0x61, 0x74, 0x54, 0x77, 0x69, 0x6E, 0x4B, 0x65, 0x79,
         0x21,
     ],
+);
+
+/// The bond of the in-process Peripheral-role host: a phone with a fixed,
+/// obviously fake random static address. It pairs on connecting while the
+/// pairing window is open and encrypts with its bond (D25).
+pub const VIRTUAL_HOST: Bond = Bond {
+    peer: [0x01, 0x5E, 0x1F, 0xC0, 0xDE, 0xC2],
+    kind: roverhat_firmware::AddressKind::Random,
+    key: [0x48; 16],
+    irk: Some([0x49; 16]),
+    security: roverhat_firmware::Security::Encrypted,
 };
 
 /// Which GATT characteristic a notification came from (D22).

@@ -383,7 +383,7 @@ impl Twin {
             BleEvent::Connected => Some("connected"),
             BleEvent::Disconnected => Some("disconnected"),
             BleEvent::BondStored(_) => Some("bonded"),
-            BleEvent::EncryptionUp => Some("encrypted"),
+            BleEvent::EncryptionUp | BleEvent::HostEncrypted(_) => Some("encrypted"),
             _ => None,
         };
         if let Some(state) = state {
@@ -401,6 +401,29 @@ impl Twin {
         self.dev
             .handle(Instant::from_micros(self.now), Input::Ble(event));
         self.drain();
+        if matches!(event, BleEvent::Connected) && self.dev.role() == Role::Peripheral {
+            self.pair_virtual_host();
+        }
+    }
+
+    /// The in-process host pairs as a phone does (D25): it bonds if it has
+    /// no bond and the pairing window is open, then encrypts the link.
+    fn pair_virtual_host(&mut self) {
+        let host = crate::ble::VIRTUAL_HOST;
+        let now = Instant::from_micros(self.now);
+        let bonded = self
+            .dev
+            .settings()
+            .hosts
+            .find(host.kind, host.peer)
+            .is_some();
+        if !bonded && self.dev.pairing_open(now) {
+            self.deliver(BleEvent::BondStored(host));
+        }
+        self.deliver(BleEvent::HostEncrypted(roverhat_firmware::PeerAddress {
+            kind: host.kind,
+            addr: host.peer,
+        }));
     }
 
     /// The firmware's outputs, carried out.

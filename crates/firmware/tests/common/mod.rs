@@ -3,13 +3,16 @@
 #![allow(dead_code)]
 
 use roverhat_firmware::hal::{self, CurrentSense, ErrorKind, ImuSample, Nvm, RamNvm, ADC_MID};
-use roverhat_firmware::{BleEvent, ButtonState, Device, Input, Instant, Output, Snapshot};
+use roverhat_firmware::{
+    AddressKind, BleEvent, Bond, ButtonState, Device, Input, Instant, Output, PeerAddress,
+    Security, Snapshot,
+};
 use roverhat_protocol::ble::{CommandResponse, Telemetry};
 use roverhat_protocol::command::{Command, CsaGain, Mailbox, Motor, Throttle};
 use roverhat_protocol::frame::{CommandFrame, ResponseFrame};
 use roverhat_protocol::{CommandId, ResponseCode};
 
-pub const NVM_LEN: usize = 256;
+pub const NVM_LEN: usize = 1024;
 
 #[derive(Debug, Default)]
 pub struct FakeImu {
@@ -172,6 +175,16 @@ pub fn hex(s: &str) -> Vec<u8> {
         .collect()
 }
 
+/// The host of the Peripheral-role tests: a phone with a random static
+/// address.
+pub const HOST: Bond = Bond {
+    peer: [0x11, 0x22, 0x33, 0x44, 0x55, 0xC6],
+    kind: AddressKind::Random,
+    key: [0x3C; 16],
+    irk: Some([0x1B; 16]),
+    security: Security::Encrypted,
+};
+
 /// A device on a virtual clock, with every output recorded.
 pub struct Bench {
     pub dev: Device<TestBoard>,
@@ -327,9 +340,35 @@ impl Bench {
     }
 
     /// Connects a Peripheral-role device to a host.
+    /// A host connects, bonds if it has no bond yet and encrypts the link
+    /// (D25), as a phone does on its first write.
     pub fn connect_host(&mut self) {
+        self.connect_unpaired();
+        self.pair_host(HOST);
+    }
+
+    /// A host connects and neither pairs nor encrypts.
+    pub fn connect_unpaired(&mut self) {
         self.ble(BleEvent::AdvertisingStarted);
         self.ble(BleEvent::Connected);
+    }
+
+    /// `host` bonds (unless bonded already) and encrypts the link.
+    pub fn pair_host(&mut self, host: Bond) {
+        if self
+            .dev
+            .settings()
+            .hosts
+            .find(host.kind, host.peer)
+            .is_none()
+        {
+            // Bonding happens only while the window is open (D25).
+            self.ble(BleEvent::BondStored(host));
+        }
+        self.ble(BleEvent::HostEncrypted(PeerAddress {
+            kind: host.kind,
+            addr: host.peer,
+        }));
     }
 
     /// Powers the device off and on again with the same NVM contents.

@@ -13,10 +13,7 @@ use roverhat_protocol::command::{Command, DeadZones, Switch, TimedThrottle, Time
 use roverhat_protocol::{CommandId, ResponseCode};
 use Color::{Blue, Cyan, Green, Off};
 
-const BOND: Bond = Bond {
-    peer: [0xAA, 0xBB, 0xCC, 0xDD, 0xEE, 0xFF],
-    key: [7; 16],
-};
+const BOND: Bond = Bond::new([0xAA, 0xBB, 0xCC, 0xDD, 0xEE, 0xFF], [7; 16]);
 
 fn leds(b: &Bench) -> [Color; 4] {
     b.dev.leds().0
@@ -123,10 +120,12 @@ fn d19_peripheral_led_table() {
     assert_eq!(b.dev.ble_state(), BleState::Advertising);
     b.ble(BleEvent::Connected);
     assert_eq!(b.dev.ble_state(), BleState::Paired);
-    // No bond states in this role.
+    // No bond states on the LEDs of this role; the host's bond is kept
+    // apart from the controller's (D25).
     b.ble(BleEvent::BondStored(BOND));
     b.ble(BleEvent::EncryptionUp);
     assert_eq!(b.dev.ble_state(), BleState::Paired);
+    assert_eq!(b.snap().settings.hosts.iter().next(), Some(&BOND));
     b.ble(BleEvent::Disconnected);
     assert_eq!(
         led_outputs(&mut b),
@@ -137,7 +136,7 @@ fn d19_peripheral_led_table() {
         ]
     );
     assert_eq!(b.snap().settings.bond, None);
-    assert_eq!(b.snap().counters.ble_ignored, 2);
+    assert_eq!(b.snap().counters.ble_ignored, 1);
 }
 
 #[test]

@@ -19,4 +19,5 @@ mod guide_scenario;
 mod motors_and_reset;
 mod no_panic;
 mod nvm;
+mod pairing;
 mod telemetry;

@@ -90,10 +90,7 @@ proptest! {
                 Op::Stopped => Some(Input::Ble(BleEvent::RadioStopped)),
                 Op::Up => Some(Input::Ble(BleEvent::Connected)),
                 Op::Down => Some(Input::Ble(BleEvent::Disconnected)),
-                Op::Bond => Some(Input::Ble(BleEvent::BondStored(roverhat_firmware::Bond {
-                    peer: [1; 6],
-                    key: [2; 16],
-                }))),
+                Op::Bond => Some(Input::Ble(BleEvent::BondStored(roverhat_firmware::Bond::new([1; 6], [2; 16])))),
                 Op::Encrypt => Some(Input::Ble(BleEvent::EncryptionUp)),
                 Op::Mailbox(b) => Some(Input::Ble(BleEvent::MailboxWrite(b))),
                 Op::CommandWrite(b) => Some(Input::Ble(BleEvent::CommandWrite(b))),

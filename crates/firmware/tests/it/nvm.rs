@@ -108,10 +108,7 @@ fn d18_power_cut_at_every_write_step_gives_old_or_new() {
     let mut old = Settings::DEFAULT;
     old.dead_zones = dz(300);
     old.gains = [CsaGain::G0_5; 4];
-    old.bond = Some(Bond {
-        peer: [9; 6],
-        key: [3; 16],
-    });
+    old.bond = Some(Bond::new([9; 6], [3; 16]));
     let updates = [
         Command::SetDeadZones(dz(7)),
         Command::SetCsaGains([CsaGain::G0_25, CsaGain::G1, CsaGain::G2, CsaGain::G0_5]),
@@ -183,10 +180,7 @@ fn d18_a_corrupted_newest_slot_falls_back_to_the_other() {
 
 #[test]
 fn d18_bond_is_stored_and_offered_to_the_stack() {
-    let bond = Bond {
-        peer: [0xC0, 1, 2, 3, 4, 5],
-        key: [0x5A; 16],
-    };
+    let bond = Bond::new([0xC0, 1, 2, 3, 4, 5], [0x5A; 16]);
     let mut b = Bench::new();
     b.ble(BleEvent::ScanStarted);
     b.ble(BleEvent::Connected);

@@ -376,3 +376,37 @@ fn same_seed_same_trace() {
         &|e| matches!(e, TraceEvent::Reset { cause } if cause == "system_reset")
     ));
 }
+
+#[test]
+fn d25_the_in_process_host_bonds_in_the_window_and_a_late_new_host_is_refused() {
+    // Inside the pairing window the virtual host bonds and commands.
+    let mut t = peripheral();
+    t.host_connect().unwrap();
+    t.advance_to(100 * MS);
+    assert_eq!(t.snapshot().settings.hosts.len(), 1);
+    t.write_mailbox(&[40]).unwrap();
+    t.write_command(&0x0003u16.to_le_bytes()).unwrap();
+    assert_eq!(t.view().throttles, [40, 0, 0, 0]);
+    assert!(t.host_disconnect());
+    // After the window it still reconnects from its bond.
+    t.advance_to(61_000 * MS);
+    t.host_connect().unwrap();
+    t.advance_to(61_100 * MS);
+    t.write_mailbox(&[60]).unwrap();
+    t.write_command(&0x0003u16.to_le_bytes()).unwrap();
+    assert_eq!(t.view().throttles, [60, 0, 0, 0]);
+
+    // A board that boots and sees its first host after 60 s refuses it.
+    let mut t = peripheral();
+    t.advance_to(60_000 * MS);
+    t.host_connect().unwrap();
+    t.advance_to(60_100 * MS);
+    assert!(t.host_connected());
+    assert!(t.snapshot().settings.hosts.is_empty());
+    t.write_mailbox(&[40]).unwrap();
+    t.write_command(&0x0003u16.to_le_bytes()).unwrap();
+    assert_eq!(t.view().throttles, [0; 4]);
+    assert!(t.take_notifications().is_empty());
+    assert_eq!(t.snapshot().counters.ble_refused, 2);
+    assert_eq!(t.snapshot().counters.bonds_refused, 0);
+}
