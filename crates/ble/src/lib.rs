@@ -1,0 +1,19 @@
+//! The RoverHatGen2's BLE application, written once for the board and the
+//! twin.
+//!
+//! `no_std`, no allocation, no `unsafe`, and no input can make it panic.
+//!
+//! - [`hid`]: the Central role's view of a game controller (D20). A
+//!   HID-over-GATT controller (service 0x1812) describes its input reports
+//!   in a report map; [`hid::StickLayout::parse`] finds the four stick axes
+//!   in it and [`hid::StickLayout::sticks`] turns one input report into the
+//!   [`StickReport`](roverhat_firmware::StickReport) the firmware core
+//!   drives from.
+//!
+//! Decision ids such as "D20" refer to `docs/decisions.md`.
+#![no_std]
+
+#[cfg(test)]
+extern crate std;
+
+pub mod hid;
