@@ -851,7 +851,7 @@ mod tests {
         let r = encode(&s, 5);
         assert_eq!(decode(&r), Some((s, 5)));
         assert_eq!(r.len(), RECORD_LEN);
-        assert!(RECORD_LEN <= SLOT_LEN);
+        const { assert!(RECORD_LEN <= SLOT_LEN) };
     }
 
     /// An `RHS1` record as the earlier layout wrote it.

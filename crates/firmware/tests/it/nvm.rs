@@ -109,6 +109,13 @@ fn d18_power_cut_at_every_write_step_gives_old_or_new() {
     old.dead_zones = dz(300);
     old.gains = [CsaGain::G0_5; 4];
     old.bond = Some(Bond::new([9; 6], [3; 16]));
+    // Host bonds fill most of the grown record (D25): a cut must not tear
+    // them either.
+    for n in 1..=4u8 {
+        let mut h = common::HOST;
+        h.peer[0] = n;
+        old.hosts.touch(h);
+    }
     let updates = [
         Command::SetDeadZones(dz(7)),
         Command::SetCsaGains([CsaGain::G0_25, CsaGain::G1, CsaGain::G2, CsaGain::G0_5]),

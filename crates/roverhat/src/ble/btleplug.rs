@@ -14,6 +14,30 @@
 //! On Linux this needs BlueZ at run time and `libdbus-1-dev` and
 //! `pkg-config` to build.
 //!
+//! # Pairing with a board that enforces D25
+//!
+//! The board takes Mailbox and Command writes only from a bonded host over
+//! an encrypted link (LE Secure Connections, "Just Works"), and it makes
+//! new bonds only in the first 60 s after each power-on or reset (D25).
+//! `btleplug` has no pairing call of its own: pairing is the operating
+//! system's, and the link is encrypted by the system's Bluetooth stack
+//! from the bond it keeps. So:
+//!
+//! - Pair once, inside the pairing window, with the system's tools: on
+//!   Linux `bluetoothctl` (`scan on`, `pair ADDR`, `trust ADDR`); on
+//!   Windows and macOS the Bluetooth settings, or the prompt the system
+//!   shows when the first write is refused for want of authentication.
+//! - After that, [`BtleplugLink`] connects as usual and the system encrypts
+//!   the link from its bond before the first write goes out (BlueZ raises
+//!   the security level when the board answers "insufficient
+//!   authentication" and retries the write).
+//! - A write that still fails with that error surfaces as a backend error
+//!   of the write ([`BleError::Backend`]); the board changed nothing. Pair
+//!   again (reset the board to open a window) and retry.
+//!
+//! The board keeps four host bonds, replacing the least recently used one;
+//! a host it forgot must remove its old bond and pair again in a window.
+//!
 //! ```no_run
 //! use roverhat::ble::btleplug::BtleplugLink;
 //! use roverhat::{Rover, Switch};
