@@ -10,6 +10,10 @@
 //!   [`StickReport`](roverhat_firmware::StickReport) the firmware core
 //!   drives from.
 //!
+//! - [`peripheral`] (feature `stack`): the Peripheral role over
+//!   trouble-host, generic over the HCI controller: the D22 GATT server
+//!   with the pairing rule of D25, bonds kept in the core's settings.
+//!
 //! Decision ids such as "D20" refer to `docs/decisions.md`.
 #![no_std]
 
@@ -17,3 +21,5 @@
 extern crate std;
 
 pub mod hid;
+#[cfg(feature = "stack")]
+pub mod peripheral;

@@ -7,4 +7,6 @@
     clippy::unreachable
 )]
 
+#[cfg(feature = "stack")]
+mod bumble;
 mod controllers;

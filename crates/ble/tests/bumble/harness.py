@@ -1,0 +1,274 @@
+"""Bumble side of the BLE end-to-end tests of roverhat-ble.
+
+Two Bumble virtual controllers share one virtual radio link (LocalLink):
+- "board": exposed as an H4 server on 127.0.0.1 (the port is printed as the
+  first line on stdout); the Rust side under test connects to it and runs
+  its BLE host stack (trouble-host) over it.
+- "phone": driven by a Bumble host acting as a central.
+
+Usage: python harness.py peripheral
+
+Every check prints one JSON line {"check": name, "ok": bool, ...}; the exit
+code is 0 only if all checks passed. The Rust test reads the lines and
+asserts on them, and checks the firmware core's side (motors, counters).
+
+Bumble's controller lacks a few commands a host stack sends; a shim on the
+H4 server answers them (Read RSSI, LE Set Data Length, LE Set PHY). The
+listening socket sets TCP_NODELAY, or every HCI round trip waits for
+delayed acknowledgements.
+"""
+
+import asyncio
+import json
+import socket
+import struct
+import sys
+
+from bumble import hci
+from bumble.att import ATT_Error
+from bumble.controller import Controller
+from bumble.core import AdvertisingData, UUID
+from bumble.device import Device, Peer
+from bumble.host import Host
+from bumble.keys import MemoryKeyStore
+from bumble.link import LocalLink
+from bumble.pairing import PairingConfig, PairingDelegate
+
+BASE = "-70a4-4ca2-bb15-ee436024a55b"
+SERVICE = UUID("c9dd0001" + BASE)
+MAILBOX = UUID("c9dd0002" + BASE)
+COMMAND = UUID("c9dd0003" + BASE)
+RESPONSE = UUID("c9dd0004" + BASE)
+UNSOLICITED = UUID("c9dd0005" + BASE)
+
+SUCCESS, INV_PARAM, INV_CMD = 0x0000, 0x00FD, 0x00FE
+INSUFFICIENT_AUTHENTICATION = 0x05
+
+FAILED = []
+
+
+def report(check, ok, **extra):
+    print(json.dumps({"check": check, "ok": bool(ok), **extra}), flush=True)
+    if not ok:
+        FAILED.append(check)
+
+
+# ---- the H4 server in front of the board's controller ----------------------
+
+SHIM_COMPLETE = {
+    0x1405: lambda params: bytes([0]) + params[:2] + bytes([0xC4]),  # Read RSSI: -60 dBm
+    0x2022: lambda params: bytes([0]) + params[:2],  # LE Set Data Length
+}
+SHIM_STATUS = {0x2032}  # LE Set PHY: Command Status only
+
+
+class H4Server:
+    """Feeds H4 packets between one TCP client and a Bumble controller."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        self.writer = None
+        self.connected = asyncio.Event()
+        controller.host = self  # the controller sends to on_packet
+
+    def on_packet(self, packet):
+        if self.writer is not None:
+            self.writer.write(packet)
+
+    def answer(self, event_code, payload):
+        self.on_packet(bytes([hci.HCI_EVENT_PACKET, event_code, len(payload)]) + payload)
+
+    async def serve(self, reader, writer):
+        sock = writer.get_extra_info("socket")
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.writer = writer
+        self.connected.set()
+        try:
+            while True:
+                kind = (await reader.readexactly(1))[0]
+                if kind == hci.HCI_COMMAND_PACKET:
+                    head = await reader.readexactly(3)
+                    body = await reader.readexactly(head[2])
+                    opcode = struct.unpack_from("<H", head)[0]
+                    if opcode in SHIM_COMPLETE:
+                        ret = SHIM_COMPLETE[opcode](body)
+                        self.answer(0x0E, bytes([1]) + struct.pack("<H", opcode) + ret)
+                        continue
+                    if opcode in SHIM_STATUS:
+                        self.answer(0x0F, bytes([0, 1]) + struct.pack("<H", opcode))
+                        continue
+                    packet = bytes([kind]) + head + body
+                elif kind == hci.HCI_ACL_DATA_PACKET:
+                    head = await reader.readexactly(4)
+                    body = await reader.readexactly(struct.unpack_from("<H", head, 2)[0])
+                    packet = bytes([kind]) + head + body
+                else:
+                    return
+                self.controller.on_packet(packet)
+        except (asyncio.IncompleteReadError, ConnectionError):
+            return
+
+
+# ---- the phone -------------------------------------------------------------
+
+
+class Phone:
+    def __init__(self, controller):
+        self.device = Device(
+            name="phone",
+            address=hci.Address("F0:F1:F2:F3:F4:F5"),
+            host=Host(controller, controller),
+        )
+        self.device.pairing_config_factory = lambda _conn: PairingConfig(
+            sc=True,
+            mitm=False,
+            bonding=True,
+            # The phone's identity is the random static address it connects
+            # from, so the board finds the bond again on reconnecting.
+            identity_address_type=PairingConfig.AddressType.RANDOM,
+            delegate=PairingDelegate(io_capability=PairingDelegate.NO_OUTPUT_NO_INPUT),
+        )
+        self.device.keystore = MemoryKeyStore()
+        self.responses = asyncio.Queue()
+        self.telemetry = []
+
+    async def find_board(self, timeout=10.0):
+        found = asyncio.get_running_loop().create_future()
+
+        def on_adv(adv):
+            uuids = adv.data.get(
+                AdvertisingData.INCOMPLETE_LIST_OF_128_BIT_SERVICE_CLASS_UUIDS
+            ) or []
+            if SERVICE in uuids and not found.done():
+                found.set_result(adv.address)
+
+        self.device.on("advertisement", on_adv)
+        await self.device.start_scanning(filter_duplicates=True)
+        try:
+            return await asyncio.wait_for(found, timeout)
+        finally:
+            self.device.remove_listener("advertisement", on_adv)
+            await self.device.stop_scanning()
+
+    async def connect(self, address):
+        conn = await self.device.connect(address)
+        peer = Peer(conn)
+        await peer.discover_services()
+        await peer.discover_characteristics()
+        chars = {}
+        for s in peer.services:
+            for c in s.characteristics:
+                chars[c.uuid] = c
+        return conn, peer, chars
+
+    async def command(self, chars, cmd_id, mailbox):
+        await chars[MAILBOX].write_value(bytes(mailbox).ljust(20, b"\0"), with_response=True)
+        await chars[COMMAND].write_value(struct.pack("<H", cmd_id), with_response=True)
+        value = await asyncio.wait_for(self.responses.get(), 2.0)
+        return struct.unpack("<HH", value)
+
+    async def listen(self, chars):
+        # Subscribed once per link; the CCCD write comes after the handlers.
+        await chars[RESPONSE].subscribe(lambda v: self.responses.put_nowait(bytes(v)))
+        loop = asyncio.get_running_loop()
+        await chars[UNSOLICITED].subscribe(
+            lambda v: self.telemetry.append((loop.time(), bytes(v)))
+        )
+
+
+async def refused(coro):
+    try:
+        await coro
+    except ATT_Error as e:
+        return e.error_code
+    return None
+
+
+async def peripheral():
+    link = LocalLink()
+    board = Controller("board", link=link, public_address="00:00:00:00:00:B0")
+    phone_ctrl = Controller("phone", link=link, public_address="F0:F1:F2:F3:F4:F5")
+    h4 = H4Server(board)
+    server = await asyncio.start_server(h4.serve, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    print(port, flush=True)
+    await asyncio.wait_for(h4.connected.wait(), 30)
+
+    phone = Phone(phone_ctrl)
+    await phone.device.power_on()
+
+    address = await phone.find_board()
+    report("found_by_service_uuid", address is not None, address=str(address))
+    conn, peer, chars = await phone.connect(address)
+    report("name", True)
+
+    # D25: an unencrypted write is refused and moves nothing.
+    code = await refused(
+        chars[MAILBOX].write_value(bytes([50]).ljust(20, b"\0"), with_response=True)
+    )
+    report("unencrypted_mailbox_refused", code == INSUFFICIENT_AUTHENTICATION, code=code)
+    code = await refused(chars[COMMAND].write_value(struct.pack("<H", 0x0003), with_response=True))
+    report("unencrypted_command_refused", code == INSUFFICIENT_AUTHENTICATION, code=code)
+
+    # Pair: LE Secure Connections, Just Works, bonded (inside the window).
+    await phone.listen(chars)
+    await conn.pair()
+    report("paired_encrypted", conn.is_encrypted, sc=conn.sc)
+
+    # Commands over Mailbox + Command, answered on Command Response.
+    rsp = await phone.command(chars, 0x0003, [50])
+    report("set_motor1_success", rsp == (0x0003, SUCCESS), rsp=rsp)
+    rsp = await phone.command(chars, 0x0003, [101])
+    report("throttle_101_inv_param", rsp == (0x0003, INV_PARAM), rsp=rsp)
+    rsp = await phone.command(chars, 0x0042, [])
+    report("unknown_id_inv_cmd", rsp == (0x0042, INV_CMD), rsp=rsp)
+    rsp = await phone.command(chars, 0x0019, [1])
+    report("telemetry_on", rsp == (0x0019, SUCCESS), rsp=rsp)
+
+    # Telemetry at 1 Hz as the D15 pair, 100 ms apart, one index.
+    await asyncio.sleep(2.5)
+    t = phone.telemetry
+    pairs = [(a, b) for a, b in zip(t, t[1:]) if a[1][0] == 1 and b[1][0] == 2]
+    ok = len(pairs) >= 2 and all(a[1][1] == b[1][1] for a, b in pairs)
+    gaps = [round(b[0] - a[0], 3) for a, b in pairs]
+    ok = ok and all(0.05 <= g <= 0.2 for g in gaps)
+    report("telemetry_pairs", ok, packets=len(t), gaps=gaps)
+    if pairs:
+        packet = pairs[0][0][1]
+        accel_z = struct.unpack_from("<h", packet, 6)[0] * 0.244
+        report("accel_z_near_1g", 800 < accel_z < 1200, accel_z_mg=accel_z, packet=packet.hex())
+
+    # The link drops: the Rust side checks the motors stopped (D21).
+    await conn.disconnect()
+    await asyncio.sleep(0.3)
+
+    # Reconnect and re-encrypt from the stored bond.
+    address = await phone.find_board()
+    conn, peer, chars = await phone.connect(address)
+    await phone.listen(chars)
+    await conn.encrypt()
+    report("reencrypted_from_bond", conn.is_encrypted)
+    rsp = await phone.command(chars, 0x0004, [30])
+    report("bonded_command_after_reconnect", rsp == (0x0004, SUCCESS), rsp=rsp)
+    await conn.disconnect()
+    await asyncio.sleep(0.3)
+    server.close()
+
+
+def main():
+    role = sys.argv[1] if len(sys.argv) > 1 else "peripheral"
+    if role != "peripheral":
+        print(f"unknown role {role}", file=sys.stderr)
+        sys.exit(2)
+    try:
+        asyncio.run(asyncio.wait_for(peripheral(), 60))
+    except Exception as e:  # noqa: BLE001 - every failure is a failed run
+        import traceback
+
+        traceback.print_exc()
+        report("harness", False, error=repr(e))
+    sys.exit(1 if FAILED else 0)
+
+
+if __name__ == "__main__":
+    main()

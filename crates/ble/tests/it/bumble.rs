@@ -1,0 +1,222 @@
+//! The Peripheral role end to end: trouble-host over an H4 link to a Bumble
+//! virtual controller, the firmware core behind it, a Bumble central on the
+//! same virtual radio (`tests/bumble/harness.py`).
+//!
+//! Gated: runs when `ROVERHAT_BUMBLE_PYTHON` names a Python with `bumble`
+//! 0.0.236 installed (`.ci/run` sets it); with the variable set and the
+//! interpreter or the package missing, the test fails.
+
+use std::cell::RefCell;
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+
+use bt_hci_serial::SerialTransport;
+use embassy_sync::blocking_mutex::raw::NoopRawMutex;
+use embedded_io_adapters::tokio_1::FromTokio;
+use roverhat_ble::peripheral::{self, Core};
+use roverhat_firmware::hal::StillBoard;
+use roverhat_firmware::settings::NVM_MIN_CAPACITY;
+use roverhat_firmware::{
+    BleAction, BleEvent, ButtonState, Device, HostAccess, HostBonds, Input, Instant, Notification,
+    Output,
+};
+use trouble_host::prelude::ExternalController;
+
+struct DeviceCore {
+    dev: Device<StillBoard<NVM_MIN_CAPACITY>>,
+    start: std::time::Instant,
+    notes: VecDeque<Notification>,
+    disconnect: bool,
+    /// Every motor state the core drove, in order.
+    motors: Vec<[i8; 4]>,
+    events: Vec<String>,
+}
+
+impl DeviceCore {
+    fn new() -> DeviceCore {
+        let board = StillBoard::<NVM_MIN_CAPACITY>::still();
+        let mut c = DeviceCore {
+            dev: Device::new(board, Instant::ZERO, ButtonState::Pressed),
+            start: std::time::Instant::now(),
+            notes: VecDeque::new(),
+            disconnect: false,
+            motors: Vec::new(),
+            events: Vec::new(),
+        };
+        c.drain();
+        c
+    }
+
+    fn now(&self) -> Instant {
+        Instant::from_micros(u64::try_from(self.start.elapsed().as_micros()).unwrap())
+    }
+
+    fn drain(&mut self) {
+        while let Some(o) = self.dev.poll_output() {
+            match o {
+                Output::BleNotify(n) => self.notes.push_back(n),
+                Output::Ble(BleAction::Disconnect) => self.disconnect = true,
+                Output::Motors(m) => self.motors.push(m.map(|t| t.get())),
+                _ => {}
+            }
+        }
+    }
+}
+
+impl Core for DeviceCore {
+    fn event(&mut self, event: BleEvent<'_>) {
+        self.events.push(format!("{event:?}"));
+        let now = self.now();
+        self.dev.handle(now, Input::Ble(event));
+        self.drain();
+    }
+    fn pairing_open(&mut self) -> bool {
+        self.dev.pairing_open(self.now())
+    }
+    fn host_access(&mut self) -> HostAccess {
+        self.dev.host_access()
+    }
+    fn host_bonds(&mut self) -> HostBonds {
+        self.dev.settings().hosts
+    }
+    fn next_notification(&mut self) -> Option<Notification> {
+        let now = self.now();
+        self.dev.handle_timeout(now);
+        self.drain();
+        self.notes.pop_front()
+    }
+    fn take_disconnect(&mut self) -> bool {
+        std::mem::take(&mut self.disconnect)
+    }
+}
+
+fn harness() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bumble/harness.py")
+}
+
+#[test]
+fn peripheral_against_a_bumble_central() {
+    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
+        return;
+    };
+    let mut child = Command::new(&python)
+        .arg(harness())
+        .arg("peripheral")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let port: u16 = lines
+        .next()
+        .expect("the harness prints its port (is bumble installed?)")
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let (tx, rx) = mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in lines.map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+
+    let core = RefCell::new(DeviceCore::new());
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let status = rt.block_on(async {
+        let stream = tokio::net::TcpStream::connect(("127.0.0.1", port)).await.unwrap();
+        stream.set_nodelay(true).unwrap();
+        let (r, w) = tokio::io::split(stream);
+        let transport: SerialTransport<NoopRawMutex, _, _> =
+            SerialTransport::new(FromTokio::new(r), FromTokio::new(w));
+        let controller: ExternalController<_, 10> = ExternalController::new(transport);
+        let done = tokio::task::spawn_blocking(move || child.wait());
+        tokio::select! {
+            r = peripheral::run(controller, &core, "RoverHat-Twin", [0xC7, 0x11, 0x22, 0x33, 0x44, 0xC5]) => {
+                panic!("the BLE application ended: {r:?}");
+            }
+            s = done => s.unwrap().unwrap(),
+        }
+    });
+    reader.join().unwrap();
+    let checks: Vec<serde_json_like::Check> =
+        rx.try_iter().map(|l| serde_json_like::parse(&l)).collect();
+    for c in &checks {
+        println!("{}", c.line);
+    }
+    let failed: Vec<_> = checks
+        .iter()
+        .filter(|c| !c.ok)
+        .map(|c| c.line.clone())
+        .collect();
+    if !failed.is_empty() {
+        for e in &core.borrow().events {
+            println!("core: {e}");
+        }
+    }
+    assert!(failed.is_empty(), "failed checks: {failed:#?}");
+    assert!(status.success(), "harness exit {status}");
+    for name in [
+        "found_by_service_uuid",
+        "unencrypted_mailbox_refused",
+        "unencrypted_command_refused",
+        "paired_encrypted",
+        "set_motor1_success",
+        "throttle_101_inv_param",
+        "unknown_id_inv_cmd",
+        "telemetry_pairs",
+        "accel_z_near_1g",
+        "reencrypted_from_bond",
+        "bonded_command_after_reconnect",
+    ] {
+        assert!(
+            checks.iter().any(|c| c.name == name),
+            "check {name} missing"
+        );
+    }
+
+    let core = core.into_inner();
+    // D25 at the core: two refused writes, one host bonded.
+    let c = core.dev.counters();
+    assert_eq!(c.ble_refused, 0, "refused writes never reach the core");
+    assert_eq!(core.dev.settings().hosts.len(), 1);
+    // Motor 1 ran at 50 (the throttle of 101 moved nothing), the link loss
+    // stopped it (D21), and motor 2 ran at 30 after the reconnect; the last
+    // link loss stopped everything again.
+    let m = &core.motors;
+    let i = m
+        .iter()
+        .position(|s| *s == [50, 0, 0, 0])
+        .expect("motor 1 at 50");
+    assert_eq!(m[i + 1], [0; 4], "{m:?}");
+    assert!(m.contains(&[0, 30, 0, 0]), "{m:?}");
+    assert_eq!(m.last(), Some(&[0; 4]));
+}
+
+/// The harness's JSON lines, read without a JSON dependency: only the name
+/// and the verdict are needed.
+mod serde_json_like {
+    pub struct Check {
+        pub name: String,
+        pub ok: bool,
+        pub line: String,
+    }
+
+    pub fn parse(line: &str) -> Check {
+        let name = line
+            .split("\"check\": \"")
+            .nth(1)
+            .and_then(|r| r.split('"').next())
+            .unwrap_or("?")
+            .to_string();
+        Check {
+            name,
+            ok: line.contains("\"ok\": true"),
+            line: line.to_string(),
+        }
+    }
+}
