@@ -278,6 +278,9 @@ async fn advertise<'v, 's, C: Controller>(
         &[
             AdStructure::Flags(LE_GENERAL_DISCOVERABLE | BR_EDR_NOT_SUPPORTED),
             AdStructure::IncompleteServiceUuids128(&[service]),
+            // What fits beside the UUID (31 bytes in all); the full name is
+            // in the scan response.
+            AdStructure::ShortenedLocalName(name.as_bytes().get(..8).unwrap_or(name.as_bytes())),
         ],
         &mut data[..],
     )?;

@@ -113,10 +113,10 @@ class H4Server:
 
 
 class Phone:
-    def __init__(self, controller):
+    def __init__(self, controller, address="F0:F1:F2:F3:F4:F5"):
         self.device = Device(
             name="phone",
-            address=hci.Address("F0:F1:F2:F3:F4:F5"),
+            address=hci.Address(address),
             host=Host(controller, controller),
         )
         self.device.pairing_config_factory = lambda _conn: PairingConfig(
@@ -133,14 +133,24 @@ class Phone:
         self.telemetry = []
 
     async def find_board(self, timeout=10.0):
+        """The address advertising the service UUID, and the name it gives
+        in its scan response."""
         found = asyncio.get_running_loop().create_future()
+        seen = {}
 
         def on_adv(adv):
+            entry = seen.setdefault(str(adv.address), {"uuid": False, "name": None})
             uuids = adv.data.get(
                 AdvertisingData.INCOMPLETE_LIST_OF_128_BIT_SERVICE_CLASS_UUIDS
             ) or []
-            if SERVICE in uuids and not found.done():
-                found.set_result(adv.address)
+            entry["uuid"] |= SERVICE in uuids
+            name = adv.data.get(AdvertisingData.COMPLETE_LOCAL_NAME) or adv.data.get(
+                AdvertisingData.SHORTENED_LOCAL_NAME
+            )
+            if name:
+                entry["name"] = name if isinstance(name, str) else bytes(name).decode()
+            if entry["uuid"] and entry["name"] and not found.done():
+                found.set_result((adv.address, entry["name"]))
 
         self.device.on("advertisement", on_adv)
         await self.device.start_scanning(filter_duplicates=True)
@@ -197,10 +207,10 @@ async def peripheral():
     phone = Phone(phone_ctrl)
     await phone.device.power_on()
 
-    address = await phone.find_board()
+    address, name = await phone.find_board()
     report("found_by_service_uuid", address is not None, address=str(address))
+    report("name", name.startswith("RoverHat"), name=name)
     conn, peer, chars = await phone.connect(address)
-    report("name", True)
 
     # D25: an unencrypted write is refused and moves nothing.
     code = await refused(
@@ -243,13 +253,44 @@ async def peripheral():
     await asyncio.sleep(0.3)
 
     # Reconnect and re-encrypt from the stored bond.
-    address = await phone.find_board()
+    address, _ = await phone.find_board()
     conn, peer, chars = await phone.connect(address)
     await phone.listen(chars)
     await conn.encrypt()
     report("reencrypted_from_bond", conn.is_encrypted)
     rsp = await phone.command(chars, 0x0004, [30])
     report("bonded_command_after_reconnect", rsp == (0x0004, SUCCESS), rsp=rsp)
+    await conn.disconnect()
+    await asyncio.sleep(0.3)
+
+    # The Rust side moves the board's clock past the pairing window at this
+    # second link loss. A new phone may connect, but gets no bond and no
+    # access (D25).
+    other = Phone(Controller("other", link=link, public_address="F0:F1:F2:F3:F4:F6"),
+                  address="F0:F1:F2:F3:F4:F6")
+    await other.device.power_on()
+    address, _ = await other.find_board()
+    conn, peer, chars = await other.connect(address)
+    try:
+        await asyncio.wait_for(conn.pair(), 5)
+        paired = "paired"
+    except Exception as e:  # noqa: BLE001 - a refusal is fine here
+        paired = repr(e)
+    code = await refused(
+        chars[MAILBOX].write_value(bytes([70]).ljust(20, b"\0"), with_response=True)
+    )
+    report("no_access_after_window", code == INSUFFICIENT_AUTHENTICATION, code=code,
+           pairing=paired)
+    await conn.disconnect()
+    await asyncio.sleep(0.3)
+
+    # The first phone still reconnects from its bond after the window.
+    address, _ = await phone.find_board()
+    conn, peer, chars = await phone.connect(address)
+    await phone.listen(chars)
+    await conn.encrypt()
+    rsp = await phone.command(chars, 0x0010, [20])
+    report("bonded_after_window", rsp == (0x0010, SUCCESS), rsp=rsp)
     await conn.disconnect()
     await asyncio.sleep(0.3)
     server.close()

@@ -20,7 +20,7 @@ use roverhat_firmware::hal::StillBoard;
 use roverhat_firmware::settings::NVM_MIN_CAPACITY;
 use roverhat_firmware::{
     BleAction, BleEvent, ButtonState, Device, HostAccess, HostBonds, Input, Instant, Notification,
-    Output,
+    Output, PAIRING_WINDOW_MS,
 };
 use trouble_host::prelude::ExternalController;
 
@@ -32,6 +32,10 @@ struct DeviceCore {
     /// Every motor state the core drove, in order.
     motors: Vec<[i8; 4]>,
     events: Vec<String>,
+    /// Added to the wall clock: the board's time jumps past the pairing
+    /// window at the second link loss, as the harness expects.
+    skew_us: u64,
+    disconnects: u32,
 }
 
 impl DeviceCore {
@@ -44,13 +48,17 @@ impl DeviceCore {
             disconnect: false,
             motors: Vec::new(),
             events: Vec::new(),
+            skew_us: 0,
+            disconnects: 0,
         };
         c.drain();
         c
     }
 
     fn now(&self) -> Instant {
-        Instant::from_micros(u64::try_from(self.start.elapsed().as_micros()).unwrap())
+        Instant::from_micros(
+            u64::try_from(self.start.elapsed().as_micros()).unwrap() + self.skew_us,
+        )
     }
 
     fn drain(&mut self) {
@@ -68,6 +76,12 @@ impl DeviceCore {
 impl Core for DeviceCore {
     fn event(&mut self, event: BleEvent<'_>) {
         self.events.push(format!("{event:?}"));
+        if event == BleEvent::Disconnected {
+            self.disconnects += 1;
+            if self.disconnects == 2 {
+                self.skew_us = PAIRING_WINDOW_MS * 1000;
+            }
+        }
         let now = self.now();
         self.dev.handle(now, Input::Ble(event));
         self.drain();
@@ -172,6 +186,9 @@ fn peripheral_against_a_bumble_central() {
         "accel_z_near_1g",
         "reencrypted_from_bond",
         "bonded_command_after_reconnect",
+        "name",
+        "no_access_after_window",
+        "bonded_after_window",
     ] {
         assert!(
             checks.iter().any(|c| c.name == name),
@@ -183,6 +200,7 @@ fn peripheral_against_a_bumble_central() {
     // D25 at the core: two refused writes, one host bonded.
     let c = core.dev.counters();
     assert_eq!(c.ble_refused, 0, "refused writes never reach the core");
+    assert!(!core.dev.pairing_open(core.now()));
     assert_eq!(core.dev.settings().hosts.len(), 1);
     // Motor 1 ran at 50 (the throttle of 101 moved nothing), the link loss
     // stopped it (D21), and motor 2 ran at 30 after the reconnect; the last
@@ -194,6 +212,15 @@ fn peripheral_against_a_bumble_central() {
         .expect("motor 1 at 50");
     assert_eq!(m[i + 1], [0; 4], "{m:?}");
     assert!(m.contains(&[0, 30, 0, 0]), "{m:?}");
+    assert!(m.contains(&[0, 0, 20, 0]), "{m:?}");
+    assert!(
+        !m.iter().any(|s| s.contains(&70)),
+        "the late phone moved a motor: {m:?}"
+    );
+    assert_eq!(
+        c.bonds_refused, 0,
+        "the stack offered no bond outside the window"
+    );
     assert_eq!(m.last(), Some(&[0; 4]));
 }
 
