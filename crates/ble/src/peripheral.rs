@@ -241,7 +241,7 @@ pub async fn run<C: Controller, K: Core>(
 
     let app = async {
         loop {
-            let conn = advertise(name, &mut peripheral, &server).await?;
+            let conn = advertise(name, &mut peripheral).await?;
             core.borrow_mut().event(BleEvent::AdvertisingStarted);
             let conn = conn.accept().await?.with_attribute_server(&server)?;
             // Workaround (b): bondable right after accept, and only inside
@@ -259,18 +259,14 @@ pub async fn run<C: Controller, K: Core>(
             sync_bonds(&stack, &hosts);
         }
     };
-    let (ran, served): (
-        Result<(), BleHostError<C::Error>>,
-        Result<(), RunError<C::Error>>,
-    ) = join(runner.run(), app).await;
+    let (ran, served) = join(runner.run(), app).await;
     ran?;
     served
 }
 
-async fn advertise<'v, 's, C: Controller>(
+async fn advertise<'v, C: Controller>(
     name: &'v str,
     peripheral: &mut Peripheral<'v, C, DefaultPacketPool>,
-    _server: &'s Server<'v>,
 ) -> Result<Advertiser<'v, C, DefaultPacketPool>, BleHostError<C::Error>> {
     let mut data = [0u8; 31];
     let service = SERVICE.to_le_bytes();
