@@ -79,6 +79,12 @@ pub struct SimArgs {
     #[arg(long)]
     pub peripheral: bool,
 
+    /// Serve the BLE role on a real BLE host stack through the HCI
+    /// controller at HOST:PORT (H4 over TCP; the twin connects to it).
+    /// Peripheral role only, so far (with --peripheral)
+    #[arg(long, value_name = "HOST:PORT")]
+    pub hci: Option<String>,
+
     /// Arena size in metres, WIDTHxHEIGHT
     #[arg(long, value_name = "WxH", default_value = "3x2", value_parser = parse_arena)]
     pub arena: Arena,

@@ -127,6 +127,9 @@ pub enum ServeError {
         "--gamepad drives the Central role's game controller; it cannot be combined with --peripheral"
     )]
     GamepadNeedsCentral,
+    /// `--hci`: the BLE host stack could not start or stopped.
+    #[error("{0}")]
+    Hci(String),
     /// The terminal for `--gamepad` keys could not be set up.
     #[error("cannot read keys from the terminal: {0}")]
     Terminal(#[source] io::Error),
@@ -175,6 +178,8 @@ pub struct Server {
     last_activity: Instant,
     last_activity_us: u64,
     keys: Option<keys::Keyboard>,
+    #[cfg(feature = "hci")]
+    hci: Option<hci::Bridge>,
 }
 
 impl std::fmt::Debug for Server {
@@ -237,7 +242,20 @@ impl Server {
             last_activity: Instant::now(),
             last_activity_us: 0,
             keys: None,
+            #[cfg(feature = "hci")]
+            hci: None,
         };
+        if let Some(addr) = &args.hci {
+            #[cfg(feature = "hci")]
+            {
+                server.hci =
+                    Some(hci::Bridge::start(addr, &mut server.twin).map_err(ServeError::Hci)?);
+            }
+            #[cfg(not(feature = "hci"))]
+            return Err(ServeError::Hci(format!(
+                "--hci {addr}: this build has no BLE host stack (feature `hci`)"
+            )));
+        }
         if args.gamepad {
             // In the Central role (checked above): cannot fail.
             let _ = server.twin.controller_connect();
@@ -314,6 +332,13 @@ impl Server {
     /// [`ServeError::Link`] if a link fails (a host going away is not a
     /// failure).
     pub fn step(&mut self) -> Result<(), ServeError> {
+        #[cfg(feature = "hci")]
+        if let Some(bridge) = &self.hci {
+            bridge.pump(&mut self.twin);
+            if let Some(why) = bridge.failure() {
+                return Err(ServeError::Hci(why));
+            }
+        }
         match self.pacer.speed() {
             Speed::Factor(_) => self.step_paced(),
             Speed::Max => self.step_max(),
@@ -378,6 +403,8 @@ pub fn run(args: &SimArgs, shutdown: &Shutdown) -> Result<(), ServeError> {
     result
 }
 
+#[cfg(feature = "hci")]
+pub mod hci;
 mod keys;
 mod pacing;
 

@@ -174,6 +174,10 @@ pub struct Twin {
     trace: Option<Trace>,
     trace_error: Option<io::Error>,
     seed: u64,
+    /// BLE events come from a real host stack (`rover sim --hci`), not
+    /// from the in-process model: no virtual host pairs, notifications are
+    /// kept whenever the core sends them.
+    external_ble: bool,
 }
 
 impl std::fmt::Debug for Twin {
@@ -281,6 +285,7 @@ impl Twin {
             trace,
             trace_error: None,
             seed,
+            external_ble: false,
         };
         twin.trace_event(
             0,
@@ -401,7 +406,10 @@ impl Twin {
         self.dev
             .handle(Instant::from_micros(self.now), Input::Ble(event));
         self.drain();
-        if matches!(event, BleEvent::Connected) && self.dev.role() == Role::Peripheral {
+        if matches!(event, BleEvent::Connected)
+            && self.dev.role() == Role::Peripheral
+            && !self.external_ble
+        {
             self.pair_virtual_host();
         }
     }
@@ -542,7 +550,7 @@ impl Twin {
             ),
         };
         self.trace_event(self.now, &event);
-        if !matches!(self.radio.link(), Some(LinkPeer::Host(_))) {
+        if !self.external_ble && !matches!(self.radio.link(), Some(LinkPeer::Host(_))) {
             return;
         }
         let (bytes, len) = n.to_bytes();

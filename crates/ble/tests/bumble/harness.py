@@ -6,7 +6,7 @@ Two Bumble virtual controllers share one virtual radio link (LocalLink):
   its BLE host stack (trouble-host) over it.
 - "phone": driven by a Bumble host acting as a central.
 
-Usage: python harness.py peripheral
+Usage: python harness.py peripheral [--no-window]
 
 Every check prints one JSON line {"check": name, "ok": bool, ...}; the exit
 code is 0 only if all checks passed. The Rust test reads the lines and
@@ -263,6 +263,10 @@ async def peripheral():
     await conn.disconnect()
     await asyncio.sleep(0.3)
 
+    if not WINDOW_CHECKS:
+        server.close()
+        return
+
     # The Rust side moves the board's clock past the pairing window at this
     # second link loss. A new phone may connect, but gets no bond and no
     # access (D25).
@@ -296,7 +300,14 @@ async def peripheral():
     server.close()
 
 
+WINDOW_CHECKS = True
+
+
 def main():
+    global WINDOW_CHECKS
+    # --no-window: the board's clock cannot be moved (the twin at real
+    # time), so the checks after the pairing window are left out.
+    WINDOW_CHECKS = "--no-window" not in sys.argv
     role = sys.argv[1] if len(sys.argv) > 1 else "peripheral"
     if role != "peripheral":
         print(f"unknown role {role}", file=sys.stderr)

@@ -5,6 +5,20 @@
 use super::*;
 
 impl Twin {
+    // ---- BLE from a real host stack ------------------------------------------
+
+    /// Hands the BLE side to a real host stack (`rover sim --hci`): from now
+    /// on the stack reports what happens with [`Twin::ble_event`], and the
+    /// in-process host and its pairing are not used.
+    pub fn use_external_ble(&mut self) {
+        self.external_ble = true;
+    }
+
+    /// An event of the real BLE stack, fed to the firmware now.
+    pub fn ble_event(&mut self, event: BleEvent<'_>) {
+        self.deliver(event);
+    }
+
     // ---- BLE, Peripheral role ----------------------------------------------
 
     fn need(&self, role: Role) -> Result<(), BleApiError> {
