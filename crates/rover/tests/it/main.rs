@@ -19,3 +19,4 @@ mod drive;
 mod qemu;
 mod session;
 mod sim;
+mod sim_hci;

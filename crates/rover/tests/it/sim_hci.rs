@@ -1,0 +1,110 @@
+//! `rover sim --peripheral --hci HOST:PORT` against a Bumble central on a
+//! Bumble virtual controller (`crates/ble/tests/bumble/harness.py`): the
+//! twin as a real BLE device.
+//!
+//! Gated: runs when `ROVERHAT_BUMBLE_PYTHON` names a Python with `bumble`
+//! 0.0.236 (`.ci/run` sets it); with the variable set and the interpreter
+//! or package missing, the test fails.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command as Process, Stdio};
+
+fn harness() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../ble/tests/bumble/harness.py")
+}
+
+#[test]
+fn the_twin_is_a_ble_peripheral_through_hci() {
+    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
+        return;
+    };
+    let mut bumble = Process::new(&python)
+        .arg(harness())
+        .args(["peripheral", "--no-window"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
+    let mut lines = BufReader::new(bumble.stdout.take().unwrap()).lines();
+    let port = lines
+        .next()
+        .expect("the harness prints its port (is bumble installed?)")
+        .unwrap();
+    let trace = std::env::temp_dir().join(format!("roverhat-hci-{}.jsonl", std::process::id()));
+    let mut sim = Process::new(env!("CARGO_BIN_EXE_rover"))
+        .args([
+            "sim",
+            "--peripheral",
+            "--nvm",
+            ":memory:",
+            "--tcp",
+            "127.0.0.1:0",
+        ])
+        .arg("--hci")
+        .arg(format!("127.0.0.1:{}", port.trim()))
+        .arg("--trace")
+        .arg(&trace)
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let checks: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = bumble.wait().unwrap();
+    let pid = sim.id().to_string();
+    let _ = Process::new("kill").args(["-TERM", &pid]).status();
+    let _ = sim.wait();
+    for c in &checks {
+        println!("{c}");
+    }
+    assert!(status.success(), "harness: {checks:#?}");
+    for name in [
+        "found_by_service_uuid",
+        "name",
+        "unencrypted_mailbox_refused",
+        "paired_encrypted",
+        "set_motor1_success",
+        "throttle_101_inv_param",
+        "unknown_id_inv_cmd",
+        "telemetry_pairs",
+        "accel_z_near_1g",
+        "reencrypted_from_bond",
+        "bonded_command_after_reconnect",
+    ] {
+        let line = checks
+            .iter()
+            .find(|l| l.contains(&format!("\"check\": \"{name}\"")))
+            .unwrap_or_else(|| panic!("check {name} missing: {checks:#?}"));
+        assert!(line.contains("\"ok\": true"), "{line}");
+    }
+
+    // D21 in the twin's trace: motor 1 ran at 50 until the link dropped,
+    // and stopped at that very instant.
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let _ = std::fs::remove_file(&trace);
+    let events: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let t_of = |pred: &dyn Fn(&serde_json::Value) -> bool| {
+        events
+            .iter()
+            .find(|e| pred(e))
+            .map(|e| e["t_ms"].as_f64().unwrap())
+    };
+    let ran =
+        t_of(&|e| e["event"] == "motors" && e["throttle"] == serde_json::json!([50, 0, 0, 0]))
+            .expect("motor 1 at 50 in the trace");
+    let dropped = t_of(&|e| {
+        e["event"] == "ble" && e["state"] == "disconnected" && e["t_ms"].as_f64().unwrap() > ran
+    })
+    .expect("the link loss in the trace");
+    let stopped = t_of(&|e| {
+        e["event"] == "motors"
+            && e["throttle"] == serde_json::json!([0, 0, 0, 0])
+            && e["t_ms"].as_f64().unwrap() > ran
+    })
+    .expect("the motors stop");
+    assert!(
+        (stopped - dropped).abs() < 1e-6,
+        "stop at {stopped} ms, link loss at {dropped} ms"
+    );
+}
