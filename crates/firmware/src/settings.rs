@@ -693,8 +693,8 @@ mod tests {
             peer: [0xC0, n, 3, 4, 5, 6],
             kind: AddressKind::Random,
             key: [n; 16],
-            irk: (n % 2 == 0).then_some([0x10 + n; 16]),
-            security: if n % 3 == 0 {
+            irk: n.is_multiple_of(2).then_some([0x10 + n; 16]),
+            security: if n.is_multiple_of(3) {
                 Security::Authenticated
             } else {
                 Security::Encrypted

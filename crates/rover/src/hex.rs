@@ -86,7 +86,7 @@ fn parse_token(token: &str, out: &mut Vec<u8>) -> Result<(), HexError> {
             token: token.to_owned(),
         });
     }
-    if digits.len() % 2 != 0 {
+    if !digits.len().is_multiple_of(2) {
         return Err(HexError::OddDigits {
             token: token.to_owned(),
         });

@@ -112,7 +112,7 @@ fn no_reading_is_lost_while_commands_are_sent_in_between() {
     let mut sent = 0u32;
     let until = Instant::now() + Duration::from_secs_f64(4.3 / SPEED);
     while Instant::now() < until {
-        if sent % 2 == 0 {
+        if sent.is_multiple_of(2) {
             rover.nop().unwrap();
         } else {
             rover.set_all([t(0); 4]).unwrap();
