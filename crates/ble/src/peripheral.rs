@@ -382,3 +382,42 @@ async fn notify<K: Core>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bonds_round_trip_through_the_stack_type() {
+        let b = Bond {
+            peer: [1, 2, 3, 4, 5, 0xC6],
+            kind: AddressKind::Random,
+            key: [0x3C; 16],
+            irk: Some([0x1B; 16]),
+            security: Security::Encrypted,
+        };
+        let s = to_stack(&b);
+        assert_eq!(s.identity.addr.kind, AddrKind::RANDOM);
+        assert_eq!(s.identity.addr.addr.into_inner(), b.peer);
+        assert!(s.is_bonded);
+        assert_eq!(from_stack(&s), Some(b));
+        let p = Bond::new([9; 6], [7; 16]);
+        assert_eq!(from_stack(&to_stack(&p)), Some(p));
+        // An all-zero IRK is no IRK (the stack's type cannot hold zero).
+        let z = Bond {
+            irk: Some([0; 16]),
+            ..p
+        };
+        assert_eq!(from_stack(&to_stack(&z)).and_then(|b| b.irk), None);
+    }
+
+    #[test]
+    fn unencrypted_or_resolvable_bonds_are_not_kept() {
+        let mut s = to_stack(&Bond::new([9; 6], [7; 16]));
+        s.security_level = SecurityLevel::NoEncryption;
+        assert_eq!(from_stack(&s), None);
+        let mut s = to_stack(&Bond::new([9; 6], [7; 16]));
+        s.identity.addr.kind = AddrKind::RESOLVABLE_PRIVATE_OR_RANDOM;
+        assert_eq!(from_stack(&s), None);
+    }
+}
