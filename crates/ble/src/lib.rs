@@ -20,6 +20,8 @@
 #[cfg(test)]
 extern crate std;
 
+#[cfg(feature = "stack")]
+pub mod central;
 pub mod hid;
 #[cfg(feature = "stack")]
 pub mod peripheral;

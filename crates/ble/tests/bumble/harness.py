@@ -7,6 +7,7 @@ Two Bumble virtual controllers share one virtual radio link (LocalLink):
 - "phone": driven by a Bumble host acting as a central.
 
 Usage: python harness.py peripheral [--no-window]
+       python harness.py central
 
 Every check prints one JSON line {"check": name, "ok": bool, ...}; the exit
 code is 0 only if all checks passed. The Rust test reads the lines and
@@ -20,6 +21,8 @@ delayed acknowledgements.
 
 import asyncio
 import json
+import logging
+import os
 import socket
 import struct
 import sys
@@ -300,20 +303,135 @@ async def peripheral():
     server.close()
 
 
+# ---- the gamepad (Central role) -------------------------------------------
+
+# The report map of the Xbox Wireless Controller (Series X|S) over BLE, as
+# published by the xpadneo project (docs/descriptors/xbxs.md); its report 1
+# carries X, Y, Z, Rz as 16-bit values from 0 to 65535.
+XBOX_SERIES_MAP = bytes.fromhex(
+    "05010905a10185010901a10009300931150027ffff0000950275108102c00901a1000932"
+    "0935150027ffff0000950275108102c0050209c5150026ff039501750a81021500250075"
+    "0695018103050209c4150026ff039501750a810215002500750695018103050109391501"
+    "25083500463b016614007504950181427504950115002500350045006500810305091901"
+    "290f150025017501950f810215002500750195018103050c0ab200150025019501750181"
+    "0215002500750795018103050f09218503a1020997150025017504950191021500250075"
+    "04950191030970150025647508950491020950660110550e150026ff0075089501910209"
+    "a7150026ff0075089501910265005500097c150026ff00750895019102c0c0"
+)
+
+
+def xbox_report(lx, ly, rx, ry):
+    """Report 1 of that map: the four sticks (HID: Y grows pulled back),
+    triggers, hat and buttons at rest."""
+    return struct.pack("<HHHH", lx, ly, rx, ry) + bytes(8)
+
+
+async def central():
+    from bumble.gatt import (
+        GATT_HID_INFORMATION_CHARACTERISTIC,
+        GATT_HUMAN_INTERFACE_DEVICE_SERVICE,
+        GATT_REPORT_CHARACTERISTIC,
+        GATT_REPORT_MAP_CHARACTERISTIC,
+        GATT_REPORT_REFERENCE_DESCRIPTOR,
+        Characteristic,
+        Descriptor,
+        Service,
+    )
+
+    link = LocalLink()
+    board = Controller("board", link=link, public_address="00:00:00:00:00:B0")
+    pad_ctrl = Controller("pad", link=link, public_address="F0:F1:F2:F3:F4:F7")
+    h4 = H4Server(board)
+    server = await asyncio.start_server(h4.serve, "127.0.0.1", 0)
+    print(server.sockets[0].getsockname()[1], flush=True)
+    await asyncio.wait_for(h4.connected.wait(), 30)
+
+    pad = Device(name="pad", address=hci.Address("F0:F1:F2:F3:F4:F7"),
+                 host=Host(pad_ctrl, pad_ctrl))
+    pad.keystore = MemoryKeyStore()
+    pad.pairing_config_factory = lambda _conn: PairingConfig(
+        sc=True, mitm=False, bonding=True,
+        identity_address_type=PairingConfig.AddressType.RANDOM,
+        delegate=PairingDelegate(io_capability=PairingDelegate.NO_OUTPUT_NO_INPUT),
+    )
+    report_char = Characteristic(
+        GATT_REPORT_CHARACTERISTIC,
+        Characteristic.Properties.READ | Characteristic.Properties.NOTIFY,
+        Characteristic.READABLE,
+        xbox_report(0x8000, 0x8000, 0x8000, 0x8000),
+        descriptors=[Descriptor(GATT_REPORT_REFERENCE_DESCRIPTOR, Descriptor.READABLE, bytes([1, 1]))],
+    )
+    pad.add_service(Service(GATT_HUMAN_INTERFACE_DEVICE_SERVICE, [
+        Characteristic(GATT_HID_INFORMATION_CHARACTERISTIC, Characteristic.Properties.READ,
+                       Characteristic.READABLE, bytes([0x11, 0x01, 0x00, 0x02])),
+        Characteristic(GATT_REPORT_MAP_CHARACTERISTIC, Characteristic.Properties.READ,
+                       Characteristic.READABLE, XBOX_SERIES_MAP),
+        report_char,
+    ]))
+    subscribed = asyncio.Event()
+    report_char.on("subscription", lambda _c, notify, _i: notify and subscribed.set())
+    encrypted = asyncio.Event()
+    connected = asyncio.get_running_loop().create_future()
+
+    def on_connection(conn):
+        conn.on("connection_encryption_change", lambda *a: encrypted.set())
+        conn.on("disconnection", lambda *a: None)
+        if not connected.done():
+            connected.set_result(conn)
+
+    pad.on("connection", on_connection)
+    await pad.power_on()
+    adv = bytes(AdvertisingData([
+        (AdvertisingData.FLAGS, bytes([0x06])),
+        (AdvertisingData.COMPLETE_LIST_OF_16_BIT_SERVICE_CLASS_UUIDS, struct.pack("<H", 0x1812)),
+        (AdvertisingData.APPEARANCE, struct.pack("<H", 0x03C4)),
+        (AdvertisingData.COMPLETE_LOCAL_NAME, b"Bumble Gamepad"),
+    ]))
+    await pad.start_advertising(advertising_data=adv, auto_restart=False)
+
+    conn = await asyncio.wait_for(connected, 10)
+    report_ok = True
+    await asyncio.wait_for(encrypted.wait(), 10)
+    report("gamepad_encrypted", conn.is_encrypted)
+    await asyncio.wait_for(subscribed.wait(), 10)
+    report("report_subscribed", True)
+
+    async def send(lx, ly, rx, ry, hold=0.3):
+        await pad.notify_subscribers(report_char, xbox_report(lx, ly, rx, ry))
+        await asyncio.sleep(hold)
+
+    # The Rust side reads the motors after each step from these markers.
+    await send(0x8000, 0x8000, 0x8000, 0x8000)
+    report("step", True, name="rest")
+    await send(0x8000, 0x0000, 0x8000, 0xFFFF)
+    report("step", True, name="tank")
+    await send(0x8000, 0x8000 - 10, 0x8000, 0x8000 + 10)
+    report("step", True, name="dead_zone")
+    await send(0x8000, 0x0000, 0x8000, 0x0000)
+    report("step", True, name="forward")
+    await conn.disconnect()
+    await asyncio.sleep(0.5)
+    report("gamepad_gone", report_ok)
+    server.close()
+
+
 WINDOW_CHECKS = True
 
 
 def main():
     global WINDOW_CHECKS
+    if os.environ.get("HARNESS_DEBUG"):
+        logging.basicConfig(level=logging.DEBUG)
     # --no-window: the board's clock cannot be moved (the twin at real
     # time), so the checks after the pairing window are left out.
     WINDOW_CHECKS = "--no-window" not in sys.argv
     role = sys.argv[1] if len(sys.argv) > 1 else "peripheral"
-    if role != "peripheral":
+    scenarios = {"peripheral": peripheral, "central": central}
+    if role not in scenarios:
         print(f"unknown role {role}", file=sys.stderr)
         sys.exit(2)
     try:
-        asyncio.run(asyncio.wait_for(peripheral(), 60))
+        asyncio.run(asyncio.wait_for(scenarios[role](), 60))
     except Exception as e:  # noqa: BLE001 - every failure is a failed run
         import traceback
 

@@ -1,6 +1,7 @@
-//! The Peripheral role end to end: trouble-host over an H4 link to a Bumble
-//! virtual controller, the firmware core behind it, a Bumble central on the
-//! same virtual radio (`tests/bumble/harness.py`).
+//! Both roles end to end: trouble-host over an H4 link to a Bumble virtual
+//! controller, the firmware core behind it, and on the same virtual radio a
+//! Bumble central (Peripheral role) or a Bumble HID gamepad with the Xbox
+//! Series X|S report map (Central role) (`tests/bumble/harness.py`).
 //!
 //! Gated: runs when `ROVERHAT_BUMBLE_PYTHON` names a Python with `bumble`
 //! 0.0.236 installed (`.ci/run` sets it); with the variable set and the
@@ -15,12 +16,13 @@ use std::sync::mpsc;
 use bt_hci_serial::SerialTransport;
 use embassy_sync::blocking_mutex::raw::NoopRawMutex;
 use embedded_io_adapters::tokio_1::FromTokio;
+use roverhat_ble::central::{self, ControllerCore};
 use roverhat_ble::peripheral::{self, Core};
 use roverhat_firmware::hal::StillBoard;
 use roverhat_firmware::settings::NVM_MIN_CAPACITY;
 use roverhat_firmware::{
-    BleAction, BleEvent, ButtonState, Device, HostAccess, HostBonds, Input, Instant, Notification,
-    Output, PAIRING_WINDOW_MS,
+    BleAction, BleEvent, Bond, ButtonState, Color, Device, HostAccess, HostBonds, Input, Instant,
+    Leds, Notification, Output, PAIRING_WINDOW_MS,
 };
 use trouble_host::prelude::ExternalController;
 
@@ -31,6 +33,8 @@ struct DeviceCore {
     disconnect: bool,
     /// Every motor state the core drove, in order.
     motors: Vec<[i8; 4]>,
+    /// Every LED state the core showed, in order.
+    leds: Vec<Leds>,
     events: Vec<String>,
     /// Added to the wall clock: the board's time jumps past the pairing
     /// window at the second link loss, as the harness expects.
@@ -40,13 +44,18 @@ struct DeviceCore {
 
 impl DeviceCore {
     fn new() -> DeviceCore {
+        DeviceCore::boot(ButtonState::Pressed)
+    }
+
+    fn boot(sw1: ButtonState) -> DeviceCore {
         let board = StillBoard::<NVM_MIN_CAPACITY>::still();
         let mut c = DeviceCore {
-            dev: Device::new(board, Instant::ZERO, ButtonState::Pressed),
+            dev: Device::new(board, Instant::ZERO, sw1),
             start: std::time::Instant::now(),
             notes: VecDeque::new(),
             disconnect: false,
             motors: Vec::new(),
+            leds: Vec::new(),
             events: Vec::new(),
             skew_us: 0,
             disconnects: 0,
@@ -67,6 +76,7 @@ impl DeviceCore {
                 Output::BleNotify(n) => self.notes.push_back(n),
                 Output::Ble(BleAction::Disconnect) => self.disconnect = true,
                 Output::Motors(m) => self.motors.push(m.map(|t| t.get())),
+                Output::Leds(l) => self.leds.push(l),
                 _ => {}
             }
         }
@@ -103,6 +113,15 @@ impl Core for DeviceCore {
     }
     fn take_disconnect(&mut self) -> bool {
         std::mem::take(&mut self.disconnect)
+    }
+}
+
+impl ControllerCore for DeviceCore {
+    fn event(&mut self, event: BleEvent<'_>) {
+        Core::event(self, event);
+    }
+    fn controller_bond(&mut self) -> Option<Bond> {
+        self.dev.settings().bond
     }
 }
 
@@ -246,4 +265,98 @@ mod serde_json_like {
             line: line.to_string(),
         }
     }
+}
+
+#[test]
+fn central_against_a_bumble_gamepad() {
+    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
+        return;
+    };
+    let mut child = Command::new(&python)
+        .arg(harness())
+        .arg("central")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let port: u16 = lines
+        .next()
+        .expect("the harness prints its port (is bumble installed?)")
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let (tx, rx) = mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in lines.map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let core = RefCell::new(DeviceCore::boot(ButtonState::Released));
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let status = rt.block_on(async {
+        let stream = tokio::net::TcpStream::connect(("127.0.0.1", port))
+            .await
+            .unwrap();
+        stream.set_nodelay(true).unwrap();
+        let (r, w) = tokio::io::split(stream);
+        let transport: SerialTransport<NoopRawMutex, _, _> =
+            SerialTransport::new(FromTokio::new(r), FromTokio::new(w));
+        let controller: ExternalController<_, 10> = ExternalController::new(transport);
+        let done = tokio::task::spawn_blocking(move || child.wait());
+        tokio::select! {
+            r = central::run(controller, &core, [0xC7, 0x11, 0x22, 0x33, 0x44, 0xC4]) => {
+                panic!("the BLE application ended: {r:?}");
+            }
+            s = done => s.unwrap().unwrap(),
+        }
+    });
+    reader.join().unwrap();
+    let checks: Vec<String> = rx.try_iter().collect();
+    for c in &checks {
+        println!("{c}");
+    }
+    let core = core.into_inner();
+    if !status.success() {
+        for e in &core.events {
+            println!("core: {e}");
+        }
+    }
+    assert!(status.success(), "harness exit {status}: {checks:#?}");
+    for name in ["gamepad_encrypted", "report_subscribed", "gamepad_gone"] {
+        let line = checks
+            .iter()
+            .find(|l| l.contains(&format!("\"check\": \"{name}\"")))
+            .unwrap_or_else(|| panic!("check {name} missing: {checks:#?}"));
+        assert!(line.contains("\"ok\": true"), "{line}");
+    }
+    // D20: tank drive from the recorded layout, the dead zone, then both
+    // sticks forward; D21: the gamepad going away stops everything.
+    assert_eq!(
+        core.motors,
+        [[100, -100, 100, -100], [0; 4], [100; 4], [0; 4]],
+        "{:?}",
+        core.events
+    );
+    // D19: the guide's Central LED states on a first pairing.
+    use Color::{Blue, Cyan, Off};
+    let seq: Vec<[Color; 4]> = core.leds.iter().map(|l| l.0).collect();
+    let want = [
+        [Blue, Blue, Off, Off],   // Scanning
+        [Blue, Blue, Blue, Off],  // Paired
+        [Blue, Blue, Blue, Cyan], // Bond Saved
+        [Blue, Blue, Blue, Blue], // Encrypted Pair
+    ];
+    let at = seq
+        .windows(4)
+        .position(|w| w == want)
+        .unwrap_or_else(|| panic!("LED states {seq:?}"));
+    assert!(at <= 2, "{seq:?}");
+    assert!(
+        core.dev.settings().bond.is_some(),
+        "the controller bond is stored"
+    );
 }
