@@ -80,8 +80,9 @@ pub struct SimArgs {
     pub peripheral: bool,
 
     /// Serve the BLE role on a real BLE host stack through the HCI
-    /// controller at HOST:PORT (H4 over TCP; the twin connects to it).
-    /// Peripheral role only, so far (with --peripheral)
+    /// controller at HOST:PORT (H4 over TCP; the twin connects to it):
+    /// Central (drive from a HID game controller) or, with --peripheral,
+    /// Peripheral
     #[arg(long, value_name = "HOST:PORT")]
     pub hci: Option<String>,
 

@@ -108,3 +108,90 @@ fn the_twin_is_a_ble_peripheral_through_hci() {
         "stop at {stopped} ms, link loss at {dropped} ms"
     );
 }
+
+#[test]
+fn the_twin_drives_from_a_ble_gamepad_through_hci() {
+    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
+        return;
+    };
+    let mut bumble = Process::new(&python)
+        .arg(harness())
+        .arg("central")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
+    let mut lines = BufReader::new(bumble.stdout.take().unwrap()).lines();
+    let port = lines
+        .next()
+        .expect("the harness prints its port (is bumble installed?)")
+        .unwrap();
+    let trace = std::env::temp_dir().join(format!("roverhat-hci-c-{}.jsonl", std::process::id()));
+    let mut sim = Process::new(env!("CARGO_BIN_EXE_rover"))
+        .args(["sim", "--nvm", ":memory:", "--tcp", "127.0.0.1:0"])
+        .arg("--hci")
+        .arg(format!("127.0.0.1:{}", port.trim()))
+        .arg("--trace")
+        .arg(&trace)
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let checks: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = bumble.wait().unwrap();
+    let pid = sim.id().to_string();
+    let _ = Process::new("kill").args(["-TERM", &pid]).status();
+    let _ = sim.wait();
+    for c in &checks {
+        println!("{c}");
+    }
+    assert!(status.success(), "harness: {checks:#?}");
+
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let _ = std::fs::remove_file(&trace);
+    let events: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // D20 then D21: tank drive, the dead zone, forward, stopped when the
+    // gamepad goes away.
+    let motors: Vec<serde_json::Value> = events
+        .iter()
+        .filter(|e| e["event"] == "motors")
+        .map(|e| e["throttle"].clone())
+        .collect();
+    assert_eq!(
+        motors,
+        [
+            serde_json::json!([100, -100, 100, -100]),
+            serde_json::json!([0, 0, 0, 0]),
+            serde_json::json!([100, 100, 100, 100]),
+            serde_json::json!([0, 0, 0, 0]),
+        ],
+        "{text}"
+    );
+    // D19: the Central LED states in the trace.
+    let states: Vec<String> = events
+        .iter()
+        .filter(|e| e["event"] == "ble")
+        .map(|e| e["state"].as_str().unwrap().to_owned())
+        .collect();
+    for want in [
+        "scanning",
+        "connected",
+        "bonded",
+        "encrypted",
+        "disconnected",
+    ] {
+        assert!(
+            states.iter().any(|s| s == want),
+            "{want} missing: {states:?}"
+        );
+    }
+    // RGB4: Bond Saved (cyan), then Encrypted Pair (blue), then dark.
+    let rgb4: Vec<&str> = events
+        .iter()
+        .filter(|e| e["event"] == "led" && e["led"] == 4)
+        .map(|e| e["color"].as_str().unwrap())
+        .collect();
+    assert_eq!(rgb4, ["cyan", "blue", "off"], "{text}");
+}

@@ -1,6 +1,9 @@
-//! `rover sim --hci HOST:PORT`: the twin's BLE Peripheral role on a real
-//! BLE host stack (`roverhat-ble` over trouble-host), through the HCI
-//! controller at HOST:PORT (H4 over TCP; the twin is the TCP client).
+//! `rover sim --hci HOST:PORT`: the twin's BLE role on a real BLE host
+//! stack (`roverhat-ble` over trouble-host), through the HCI controller at
+//! HOST:PORT (H4 over TCP; the twin is the TCP client). In the Central role
+//! (the default) the twin looks for a HID-over-GATT game controller and
+//! drives from it (D20); in the Peripheral role (`--peripheral`) it serves
+//! the RoverHat Control service (D22, D25).
 //!
 //! The stack runs on a thread of its own (a single-threaded tokio runtime);
 //! the twin stays in the serve loop. They meet in a [`Bridge`]:
@@ -24,8 +27,11 @@ use std::time::Duration;
 use bt_hci_serial::SerialTransport;
 use embassy_sync::blocking_mutex::raw::NoopRawMutex;
 use embedded_io_adapters::tokio_1::FromTokio;
+use roverhat_ble::central::{self, ControllerCore};
 use roverhat_ble::peripheral::{self, Core};
-use roverhat_firmware::{BleEvent, Bond, HostAccess, HostBonds, Notification, PeerAddress, Role};
+use roverhat_firmware::{
+    BleEvent, Bond, HostAccess, HostBonds, Notification, PeerAddress, Role, StickReport,
+};
 use roverhat_protocol::ble::{CommandResponse, Telemetry};
 use trouble_host::prelude::ExternalController;
 
@@ -43,6 +49,9 @@ pub const EVENT_WAIT: Duration = Duration::from_millis(500);
 /// A BLE event with its bytes owned, to cross threads.
 #[derive(Debug, Clone, PartialEq, Eq)]
 enum Event {
+    ScanStarted,
+    EncryptionUp,
+    Controller(StickReport),
     AdvertisingStarted,
     Connected,
     Disconnected,
@@ -62,6 +71,7 @@ struct Shared {
     pairing_open: bool,
     access: HostAccess,
     bonds: HostBonds,
+    controller_bond: Option<Bond>,
     notes: VecDeque<Notification>,
     disconnect: bool,
     linked: bool,
@@ -89,13 +99,7 @@ impl Bridge {
     /// A message if the twin is not in the Peripheral role, the address
     /// does not resolve or the connection is refused.
     pub fn start(addr: &str, twin: &mut Twin) -> Result<Bridge, String> {
-        if twin.device().role() != Role::Peripheral {
-            return Err(
-                "--hci serves the Peripheral role over a real BLE stack; the Central role \
-                 over HCI is not available yet: add --peripheral"
-                    .into(),
-            );
-        }
+        let role = twin.device().role();
         let target: SocketAddr = addr
             .to_socket_addrs()
             .map_err(|e| format!("--hci {addr}: {e}"))?
@@ -117,6 +121,7 @@ impl Bridge {
                     pairing_open: false,
                     access: HostAccess::InsufficientAuthentication,
                     bonds: HostBonds::EMPTY,
+                    controller_bond: None,
                     notes: VecDeque::new(),
                     disconnect: false,
                     linked: false,
@@ -130,7 +135,7 @@ impl Bridge {
         std::thread::Builder::new()
             .name("roverhat-hci".into())
             .spawn(move || {
-                let why = run_stack(stream, &b);
+                let why = run_stack(stream, &b, role);
                 b.lock().failed = Some(why);
             })
             .map_err(|e| format!("--hci: {e}"))?;
@@ -150,6 +155,9 @@ impl Bridge {
             let next = self.lock().events.pop_front();
             let Some(e) = next else { break };
             match &e {
+                Event::ScanStarted => twin.ble_event(BleEvent::ScanStarted),
+                Event::EncryptionUp => twin.ble_event(BleEvent::EncryptionUp),
+                Event::Controller(r) => twin.ble_event(BleEvent::Controller(*r)),
                 Event::AdvertisingStarted => twin.ble_event(BleEvent::AdvertisingStarted),
                 Event::Connected => twin.ble_event(BleEvent::Connected),
                 Event::Disconnected => twin.ble_event(BleEvent::Disconnected),
@@ -177,6 +185,7 @@ impl Bridge {
         s.pairing_open = dev.pairing_open(dev.snapshot().now);
         s.access = dev.host_access();
         s.bonds = dev.settings().hosts;
+        s.controller_bond = dev.settings().bond;
         // A reset of the board drops the link (D12).
         if s.linked && !dev.ble_state().is_connected() {
             s.disconnect = true;
@@ -206,6 +215,9 @@ struct BridgeCore {
 impl Core for BridgeCore {
     fn event(&mut self, event: BleEvent<'_>) {
         let owned = match event {
+            BleEvent::ScanStarted => Event::ScanStarted,
+            BleEvent::EncryptionUp => Event::EncryptionUp,
+            BleEvent::Controller(r) => Event::Controller(r),
             BleEvent::AdvertisingStarted => Event::AdvertisingStarted,
             BleEvent::Connected => Event::Connected,
             BleEvent::Disconnected => Event::Disconnected,
@@ -249,7 +261,16 @@ impl Core for BridgeCore {
     }
 }
 
-fn run_stack(stream: std::net::TcpStream, bridge: &Bridge) -> String {
+impl ControllerCore for BridgeCore {
+    fn event(&mut self, event: BleEvent<'_>) {
+        Core::event(self, event);
+    }
+    fn controller_bond(&mut self) -> Option<Bond> {
+        self.bridge.lock().controller_bond
+    }
+}
+
+fn run_stack(stream: std::net::TcpStream, bridge: &Bridge, role: Role) -> String {
     let rt = match tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -269,9 +290,17 @@ fn run_stack(stream: std::net::TcpStream, bridge: &Bridge) -> String {
         let core = std::cell::RefCell::new(BridgeCore {
             bridge: bridge.clone(),
         });
-        match peripheral::run(controller, &core, NAME, ADDRESS).await {
+        let ended = match role {
+            Role::Peripheral => peripheral::run(controller, &core, NAME, ADDRESS)
+                .await
+                .map_err(|e| format!("{e:?}")),
+            Role::Central => central::run(controller, &core, ADDRESS)
+                .await
+                .map_err(|e| format!("{e:?}")),
+        };
+        match ended {
             Ok(()) => "the BLE stack stopped".into(),
-            Err(e) => format!("the BLE stack failed: {e:?}"),
+            Err(e) => format!("the BLE stack failed: {e}"),
         }
     })
 }
