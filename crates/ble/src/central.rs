@@ -105,6 +105,16 @@ impl EventHandler for Finder {
 /// Why [`run`] ended.
 pub type RunError<E> = BleHostError<E>;
 
+/// How input reports are subscribed to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Subscribe {
+    /// Listen, then write the CCCD (the workaround; what [`run`] does).
+    ListenFirst,
+    /// trouble-host's own `GattClient::subscribe` (CCCD, then listen):
+    /// kept to show the race the workaround avoids.
+    Stack,
+}
+
 /// Serves the Central role through `controller` until the stack fails.
 ///
 /// # Errors
@@ -113,6 +123,27 @@ pub async fn run<C, K>(
     controller: C,
     core: &RefCell<K>,
     address: [u8; 6],
+) -> Result<(), RunError<C::Error>>
+where
+    C: Controller
+        + ControllerCmdSync<LeSetScanParams>
+        + ControllerCmdSync<LeSetScanEnable>
+        + ControllerCmdSync<LeClearFilterAcceptList>
+        + ControllerCmdSync<LeAddDeviceToFilterAcceptList>,
+    K: ControllerCore,
+{
+    run_with(controller, core, address, Subscribe::ListenFirst).await
+}
+
+/// [`run`], subscribing to input reports as `subscribe` says.
+///
+/// # Errors
+/// When the controller or the host stack fails.
+pub async fn run_with<C, K>(
+    controller: C,
+    core: &RefCell<K>,
+    address: [u8; 6],
+    subscribe: Subscribe,
 ) -> Result<(), RunError<C::Error>>
 where
     C: Controller
@@ -193,7 +224,7 @@ where
             if up {
                 let client = GattClient::<C, DefaultPacketPool, 8>::new(&stack, &conn).await?;
                 let drive = async {
-                    let _ = select(client.task(), drive(&client, core)).await;
+                    let _ = select(client.task(), drive(&client, core, subscribe)).await;
                 };
                 let down = async {
                     loop {
@@ -218,6 +249,7 @@ where
 async fn drive<C: Controller, K: ControllerCore>(
     client: &GattClient<'_, C, DefaultPacketPool, 8>,
     core: &RefCell<K>,
+    subscribe: Subscribe,
 ) -> Result<(), BleHostError<C::Error>> {
     let services = client
         .services_by_uuid(&Uuid::new_short(HID_SERVICE))
@@ -236,11 +268,17 @@ async fn drive<C: Controller, K: ControllerCore>(
     let report: Characteristic<[u8]> = client
         .characteristic_by_uuid(&service, &Uuid::new_short(REPORT))
         .await?;
-    // Workaround: listen first, then write the CCCD.
-    let mut listener = client.listen(&report)?;
-    if let Some(cccd) = report.cccd_handle {
-        client.write_handle(cccd, &1u16.to_le_bytes()).await?;
-    }
+    let mut listener = match subscribe {
+        Subscribe::ListenFirst => {
+            // Workaround: listen first, then write the CCCD.
+            let l = client.listen(&report)?;
+            if let Some(cccd) = report.cccd_handle {
+                client.write_handle(cccd, &1u16.to_le_bytes()).await?;
+            }
+            l
+        }
+        Subscribe::Stack => client.subscribe(&report, false).await?,
+    };
     loop {
         let n = listener.next().await;
         if let Some(sticks) = layout.sticks(n.as_ref()) {

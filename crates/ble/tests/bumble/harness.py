@@ -7,7 +7,7 @@ Two Bumble virtual controllers share one virtual radio link (LocalLink):
 - "phone": driven by a Bumble host acting as a central.
 
 Usage: python harness.py peripheral [--no-window]
-       python harness.py central
+       python harness.py central [--first-report]
 
 Every check prints one JSON line {"check": name, "ok": bool, ...}; the exit
 code is 0 only if all checks passed. The Rust test reads the lines and
@@ -369,7 +369,22 @@ async def central():
         report_char,
     ]))
     subscribed = asyncio.Event()
-    report_char.on("subscription", lambda _c, notify, _i: notify and subscribed.set())
+
+    def on_subscription(bearer, notify, _indicate):
+        if notify and not subscribed.is_set():
+            subscribed.set()
+            if FIRST_REPORT:
+                # Sent while the CCCD write is being handled, so it reaches
+                # the board before the write's response does (a controller
+                # that reports at once when enabled).
+                from bumble.att import ATT_Handle_Value_Notification
+
+                pad.gatt_server.send_gatt_pdu(bearer, bytes(ATT_Handle_Value_Notification(
+                    attribute_handle=report_char.handle,
+                    attribute_value=xbox_report(0x8000, 0, 0x8000, 0),
+                )))
+
+    report_char.on("subscription", on_subscription)
     encrypted = asyncio.Event()
     connected = asyncio.get_running_loop().create_future()
 
@@ -400,6 +415,15 @@ async def central():
         await pad.notify_subscribers(report_char, xbox_report(lx, ly, rx, ry))
         await asyncio.sleep(hold)
 
+    if FIRST_REPORT:
+        # Only the first report, then the gamepad goes away.
+        await asyncio.sleep(0.5)
+        await conn.disconnect()
+        await asyncio.sleep(0.5)
+        report("gamepad_gone", True)
+        server.close()
+        return
+
     # The Rust side reads the motors after each step from these markers.
     await send(0x8000, 0x8000, 0x8000, 0x8000)
     report("step", True, name="rest")
@@ -416,10 +440,14 @@ async def central():
 
 
 WINDOW_CHECKS = True
+FIRST_REPORT = False
 
 
 def main():
-    global WINDOW_CHECKS
+    global WINDOW_CHECKS, FIRST_REPORT
+    # --first-report: the gamepad sends one report the moment the board
+    # subscribes, and nothing after it.
+    FIRST_REPORT = "--first-report" in sys.argv
     if os.environ.get("HARNESS_DEBUG"):
         logging.basicConfig(level=logging.DEBUG)
     # --no-window: the board's clock cannot be moved (the twin at real

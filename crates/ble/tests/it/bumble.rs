@@ -267,14 +267,17 @@ mod serde_json_like {
     }
 }
 
-#[test]
-fn central_against_a_bumble_gamepad() {
-    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
-        return;
-    };
-    let mut child = Command::new(&python)
+/// Runs the Central role against the harness's gamepad (`args` after
+/// `central`); the harness's checks and the core afterwards.
+fn run_central(
+    python: &std::ffi::OsStr,
+    args: &[&str],
+    subscribe: central::Subscribe,
+) -> (std::process::ExitStatus, Vec<String>, DeviceCore) {
+    let mut child = Command::new(python)
         .arg(harness())
         .arg("central")
+        .args(args)
         .stdout(Stdio::piped())
         .spawn()
         .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
@@ -298,9 +301,7 @@ fn central_against_a_bumble_gamepad() {
         .build()
         .unwrap();
     let status = rt.block_on(async {
-        let stream = tokio::net::TcpStream::connect(("127.0.0.1", port))
-            .await
-            .unwrap();
+        let stream = tokio::net::TcpStream::connect(("127.0.0.1", port)).await.unwrap();
         stream.set_nodelay(true).unwrap();
         let (r, w) = tokio::io::split(stream);
         let transport: SerialTransport<NoopRawMutex, _, _> =
@@ -308,7 +309,7 @@ fn central_against_a_bumble_gamepad() {
         let controller: ExternalController<_, 10> = ExternalController::new(transport);
         let done = tokio::task::spawn_blocking(move || child.wait());
         tokio::select! {
-            r = central::run(controller, &core, [0xC7, 0x11, 0x22, 0x33, 0x44, 0xC4]) => {
+            r = central::run_with(controller, &core, [0xC7, 0x11, 0x22, 0x33, 0x44, 0xC4], subscribe) => {
                 panic!("the BLE application ended: {r:?}");
             }
             s = done => s.unwrap().unwrap(),
@@ -319,7 +320,15 @@ fn central_against_a_bumble_gamepad() {
     for c in &checks {
         println!("{c}");
     }
-    let core = core.into_inner();
+    (status, checks, core.into_inner())
+}
+
+#[test]
+fn central_against_a_bumble_gamepad() {
+    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
+        return;
+    };
+    let (status, checks, core) = run_central(&python, &[], central::Subscribe::ListenFirst);
     if !status.success() {
         for e in &core.events {
             println!("core: {e}");
@@ -359,4 +368,28 @@ fn central_against_a_bumble_gamepad() {
         core.dev.settings().bond.is_some(),
         "the controller bond is stored"
     );
+}
+
+/// trouble-host 0.8 workaround (c): `GattClient::subscribe` writes the
+/// CCCD before it listens, so a report sent the moment the CCCD is written
+/// is lost; listening first keeps it. When the first half of this test
+/// fails, the stack is fixed and the workaround can go.
+#[test]
+fn central_first_report_needs_listen_before_the_cccd() {
+    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
+        return;
+    };
+    let (status, _, core) = run_central(&python, &["--first-report"], central::Subscribe::Stack);
+    assert!(status.success());
+    assert!(
+        !core.motors.contains(&[100; 4]),
+        "the stack's subscribe kept the first report: workaround (c) can go"
+    );
+    let (status, _, core) = run_central(
+        &python,
+        &["--first-report"],
+        central::Subscribe::ListenFirst,
+    );
+    assert!(status.success());
+    assert_eq!(core.motors, [[100; 4], [0; 4]], "{:?}", core.events);
 }
