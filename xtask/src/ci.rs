@@ -79,6 +79,10 @@ pub fn run(args: &Args) -> Result<()> {
         "roverhat-protocol",
         "-p",
         "roverhat-firmware",
+        "-p",
+        "roverhat-ble",
+        "--features",
+        "roverhat-ble/stack",
         "--target",
         footprint::TARGET,
     ]))?;
