@@ -174,6 +174,10 @@ pub struct Twin {
     trace: Option<Trace>,
     trace_error: Option<io::Error>,
     seed: u64,
+    /// BLE events come from a real host stack (`rover sim --hci`), not
+    /// from the in-process model: no virtual host pairs, notifications are
+    /// kept whenever the core sends them.
+    external_ble: bool,
 }
 
 impl std::fmt::Debug for Twin {
@@ -267,6 +271,7 @@ impl Twin {
             trace,
             trace_error: None,
             seed,
+            external_ble: false,
         };
         twin.trace_event(
             0,
@@ -369,7 +374,7 @@ impl Twin {
             BleEvent::Connected => Some("connected"),
             BleEvent::Disconnected => Some("disconnected"),
             BleEvent::BondStored(_) => Some("bonded"),
-            BleEvent::EncryptionUp => Some("encrypted"),
+            BleEvent::EncryptionUp | BleEvent::HostEncrypted(_) => Some("encrypted"),
             _ => None,
         };
         if let Some(state) = state {
@@ -387,6 +392,32 @@ impl Twin {
         self.dev
             .handle(Instant::from_micros(self.now), Input::Ble(event));
         self.drain();
+        if matches!(event, BleEvent::Connected)
+            && self.dev.role() == Role::Peripheral
+            && !self.external_ble
+        {
+            self.pair_virtual_host();
+        }
+    }
+
+    /// The in-process host pairs as a phone does (D25): it bonds if it has
+    /// no bond and the pairing window is open, then encrypts the link.
+    fn pair_virtual_host(&mut self) {
+        let host = crate::ble::VIRTUAL_HOST;
+        let now = Instant::from_micros(self.now);
+        let bonded = self
+            .dev
+            .settings()
+            .hosts
+            .find(host.kind, host.peer)
+            .is_some();
+        if !bonded && self.dev.pairing_open(now) {
+            self.deliver(BleEvent::BondStored(host));
+        }
+        self.deliver(BleEvent::HostEncrypted(roverhat_firmware::PeerAddress {
+            kind: host.kind,
+            addr: host.peer,
+        }));
     }
 
     /// The firmware's outputs, carried out.
@@ -505,7 +536,7 @@ impl Twin {
             ),
         };
         self.trace_event(self.now, &event);
-        if !matches!(self.radio.link(), Some(LinkPeer::Host(_))) {
+        if !self.external_ble && !matches!(self.radio.link(), Some(LinkPeer::Host(_))) {
             return;
         }
         let (bytes, len) = n.to_bytes();

@@ -24,3 +24,4 @@ mod record;
 mod serve;
 mod session;
 mod sim;
+mod sim_hci;
