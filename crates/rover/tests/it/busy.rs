@@ -25,7 +25,18 @@ fn a_port_in_use_is_reported_as_in_use_and_the_holder_keeps_working() {
         .unwrap();
 
     let holder = Process::new(env!("CARGO_BIN_EXE_rover"))
-        .args(["--port", &link_s, "watch", "--count", "25", "--rate", "10"])
+        // A generous timeout: a loaded machine must not fail the holder.
+        .args([
+            "--port",
+            &link_s,
+            "--timeout",
+            "1s",
+            "watch",
+            "--count",
+            "25",
+            "--rate",
+            "10",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
