@@ -22,7 +22,8 @@
 use crate::util;
 use anyhow::{bail, Context, Result};
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
 use std::collections::HashMap;
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
@@ -52,43 +53,65 @@ pub struct Args {
 }
 
 /// What one run measured.
-#[derive(Debug, Clone)]
-struct RunResult {
-    label: String,
-    n: u32,
-    received: u64,
-    expected: u64,
-    loss: f64,
-    rate_ratio: f64,
-    p50_ms: f64,
-    p99_ms: f64,
-    cpu_per_rover_pct: f64,
-    rover_cpu_pct: f64,
-    broker_cpu_pct: f64,
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct RunResult {
+    /// What the table calls the run.
+    pub label: String,
+    /// Rovers in the run.
+    #[serde(rename = "rovers")]
+    pub n: u32,
+    /// Telemetry messages received in the window (distinct `seq`).
+    pub received: u64,
+    /// Messages the `seq` ranges say were sent.
+    pub expected: u64,
+    /// 1 - received / expected.
+    pub loss: f64,
+    /// Received over rovers x rate x window.
+    pub rate_ratio: f64,
+    /// Reading to subscriber, median, ms.
+    #[serde(rename = "latency_p50_ms")]
+    pub p50_ms: Option<f64>,
+    /// 99th percentile, ms.
+    #[serde(rename = "latency_p99_ms")]
+    pub p99_ms: Option<f64>,
+    /// CPU of the rover process over rovers, % of a core.
+    pub cpu_per_rover_pct: f64,
+    /// CPU of the rover process, % of a core.
+    #[serde(rename = "rover_process_cpu_pct")]
+    pub rover_cpu_pct: f64,
+    /// CPU of mosquitto, % of a core.
+    #[serde(rename = "mosquitto_cpu_pct")]
+    pub broker_cpu_pct: f64,
 }
 
 impl RunResult {
-    fn passes(&self) -> bool {
-        self.loss <= 0.01 && self.p99_ms <= 100.0 && self.rate_ratio >= 0.95
-    }
-
-    fn json(&self) -> Value {
-        json!({
-            "label": self.label,
-            "rovers": self.n,
-            "received": self.received,
-            "expected": self.expected,
-            "loss": self.loss,
-            "rate_ratio": self.rate_ratio,
-            "latency_p50_ms": self.p50_ms,
-            "latency_p99_ms": self.p99_ms,
-            "cpu_per_rover_pct": self.cpu_per_rover_pct,
-            "rover_process_cpu_pct": self.rover_cpu_pct,
-            "mosquitto_cpu_pct": self.broker_cpu_pct,
-            "passes": self.passes(),
-        })
+    /// Loss at most 1 %, p99 at most 100 ms, at least 95 % of the rate.
+    pub fn passes(&self) -> bool {
+        self.loss <= 0.01 && self.p99_ms.is_some_and(|p| p <= 100.0) && self.rate_ratio >= 0.95
     }
 }
+
+/// What the task measured (`target/bench/fleet.json`).
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct Report {
+    /// Readings a second, each twin.
+    pub rate_hz: f64,
+    /// Seconds measured a run.
+    pub seconds: u64,
+    /// `mosquitto -h`'s first line.
+    pub broker: String,
+    /// Cores of the machine.
+    pub cores: usize,
+    /// The bar a run passes.
+    pub bar: String,
+    /// The largest fleet that passed.
+    pub largest_passing: Option<u32>,
+    /// The runs, in order.
+    pub runs: Vec<RunResult>,
+}
+
+/// The bar of [`RunResult::passes`], as the report says it.
+pub const BAR: &str = "loss <= 1 %, p99 <= 100 ms, rate >= 95 %";
 
 /// A message as the subscriber saw it.
 #[derive(Debug, Clone, Copy)]
@@ -167,7 +190,7 @@ fn start_broker(dir: &Path) -> Result<(Killed, u16)> {
             if root { "user root\n" } else { "" }
         ),
     )?;
-    let child = Command::new("mosquitto")
+    let child = Command::new(mosquitto())
         .arg("-c")
         .arg(&conf)
         .stdout(Stdio::null())
@@ -224,15 +247,12 @@ fn subscribe(port: u16, log: Log) -> Result<Client> {
     Ok(client)
 }
 
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
-    sorted.get(i).copied().unwrap_or(f64::NAN)
+fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
+    let i = (sorted.len().checked_sub(1)? as f64 * q).round() as usize;
+    sorted.get(i).copied()
 }
 
-fn measure(
+fn measure_run(
     label: &str,
     n: u32,
     prefix: &str,
@@ -319,21 +339,23 @@ fn measure(
     })
 }
 
-fn table(runs: &[RunResult]) -> String {
+/// The runs as a Markdown table.
+pub fn table(runs: &[RunResult]) -> String {
+    let ms = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2} ms"));
     let mut s = String::from(
         "| run | rovers | messages | loss | rate reached | latency p50 | latency p99 | CPU per rover | rover process | mosquitto |\n\
          |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in runs {
         s.push_str(&format!(
-            "| {} | {} | {} | {:.2} % | {:.1} % | {:.2} ms | {:.2} ms | {:.2} % | {:.1} % | {:.1} % |\n",
+            "| {} | {} | {} | {:.2} % | {:.1} % | {} | {} | {:.2} % | {:.1} % | {:.1} % |\n",
             r.label,
             r.n,
             r.received,
             r.loss * 100.0,
             r.rate_ratio * 100.0,
-            r.p50_ms,
-            r.p99_ms,
+            ms(r.p50_ms),
+            ms(r.p99_ms),
             r.cpu_per_rover_pct,
             r.rover_cpu_pct,
             r.broker_cpu_pct,
@@ -343,13 +365,33 @@ fn table(runs: &[RunResult]) -> String {
     s
 }
 
+/// Whether mosquitto is here, installed with apt (as root) when missing.
+pub fn tools() -> Result<()> {
+    if !util::have("mosquitto") && !Path::new("/usr/sbin/mosquitto").exists() {
+        util::apt_install(&["mosquitto"]).context("bench-fleet needs mosquitto")?;
+    }
+    Ok(())
+}
+
 /// Runs the benchmark.
 pub fn run(args: &Args) -> Result<()> {
-    if !util::have("mosquitto") {
-        bail!("bench-fleet needs mosquitto: apt-get install -y mosquitto");
-    }
+    tools()?;
     util::run(util::cargo().args(["build", "--release", "-p", "roverhat-cli", "--bin", "rover"]))?;
     let rover: PathBuf = util::target_dir().join("release").join("rover");
+    let report = measure(args, &rover)?;
+    let path = util::target_dir().join("bench/fleet.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")?;
+    print!("{}", table(&report.runs));
+    match report.largest_passing {
+        Some(n) => println!("Largest fleet within the bar ({BAR}): {n}"),
+        None => println!("No run met the bar ({BAR})"),
+    }
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+/// The runs of the task with the release `rover` at `rover`.
+pub fn measure(args: &Args, rover: &Path) -> Result<Report> {
     let out_dir = util::target_dir().join("bench");
     let (broker, port) = start_broker(&out_dir.join("fleet-mosquitto"))?;
     let url = format!("mqtt://127.0.0.1:{port}");
@@ -360,11 +402,11 @@ pub fn run(args: &Args) -> Result<()> {
     let bpid = broker.0.id();
 
     let mut runs = Vec::new();
-    let mut solo = Command::new(&rover);
+    let mut solo = Command::new(rover);
     solo.args([
         "--sim", "bridge", "--mqtt", &url, "--id", "solo", "--rate", &rate,
     ]);
-    runs.push(measure(
+    runs.push(measure_run(
         "one bridge alone",
         1,
         "solo",
@@ -375,7 +417,7 @@ pub fn run(args: &Args) -> Result<()> {
     )?);
 
     let fleet = |n: u32, prefix: &str| {
-        let mut c = Command::new(&rover);
+        let mut c = Command::new(rover);
         c.args([
             "sim",
             "--fleet",
@@ -388,7 +430,7 @@ pub fn run(args: &Args) -> Result<()> {
         c.args(["--prefix", prefix]);
         c
     };
-    let main = measure(
+    let main = measure_run(
         &format!("fleet of {}", args.n),
         args.n,
         "f-",
@@ -403,7 +445,7 @@ pub fn run(args: &Args) -> Result<()> {
         let mut n = 200;
         while n <= args.max_n {
             let prefix = format!("l{n}-");
-            let r = measure(
+            let r = measure_run(
                 &format!("fleet of {n}"),
                 n,
                 &prefix,
@@ -429,30 +471,30 @@ pub fn run(args: &Args) -> Result<()> {
             n *= 2;
         }
     }
-    let version = util::output(Command::new("mosquitto").arg("-h"))
+    let version = util::output(Command::new(mosquitto()).arg("-h"))
         .ok()
         .and_then(|s| s.lines().next().map(str::to_owned))
         .unwrap_or_default();
-    let report = json!({
-        "rate_hz": args.rate,
-        "seconds": args.seconds,
-        "broker": version.trim(),
-        "cores": thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        "bar": "loss <= 1 %, p99 <= 100 ms, rate >= 95 %",
-        "largest_passing": largest,
-        "runs": runs.iter().map(RunResult::json).collect::<Vec<_>>(),
-    });
-    std::fs::create_dir_all(&out_dir)?;
-    let path = out_dir.join("fleet.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")?;
-    print!("{}", table(&runs));
-    match largest {
-        Some(n) => {
-            println!("Largest fleet within the bar (loss <= 1 %, p99 <= 100 ms, rate >= 95 %): {n}")
-        }
-        None => println!("No run met the bar (loss <= 1 %, p99 <= 100 ms, rate >= 95 %)"),
-    }
-    eprintln!("wrote {}", path.display());
     drop(broker);
-    Ok(())
+    std::fs::create_dir_all(&out_dir)?;
+    Ok(Report {
+        rate_hz: args.rate,
+        seconds: args.seconds,
+        broker: version.trim().into(),
+        cores: thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+        bar: BAR.into(),
+        largest_passing: largest,
+        runs,
+    })
+}
+
+/// `mosquitto` from `PATH` or `/usr/sbin`.
+fn mosquitto() -> PathBuf {
+    if util::have("mosquitto") {
+        PathBuf::from("mosquitto")
+    } else {
+        PathBuf::from("/usr/sbin/mosquitto")
+    }
 }

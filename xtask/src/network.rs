@@ -16,7 +16,8 @@
 
 use crate::util;
 use anyhow::{bail, Context, Result};
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -226,45 +227,127 @@ fn client_json(cmd: &mut Command) -> Result<Value> {
 }
 
 /// The figures every client reports, by the same names.
-fn figures(v: &Value) -> Value {
-    json!({
-        "commands_per_s": v["commands_per_s"],
-        "p50_ms": v["p50_ms"],
-        "p99_ms": v["p99_ms"],
-        "max_ms": v["max_ms"],
-        "answered": v["answered"],
-        "lost": v["lost"],
-    })
+#[derive(Serialize, Deserialize, Debug, Clone, Default, PartialEq)]
+#[serde(default)]
+pub struct Ping {
+    /// Answers a second.
+    pub commands_per_s: Option<f64>,
+    /// Median round trip, ms.
+    pub p50_ms: Option<f64>,
+    /// 99th percentile, ms.
+    pub p99_ms: Option<f64>,
+    /// Slowest, ms.
+    pub max_ms: Option<f64>,
+    /// Answers.
+    pub answered: Option<u64>,
+    /// Commands without an answer.
+    pub lost: Option<u64>,
 }
 
-fn cell(v: &Value) -> String {
-    if v.is_null() {
-        return String::from("-");
+fn figures(v: &Value) -> Ping {
+    Ping {
+        commands_per_s: v["commands_per_s"].as_f64(),
+        p50_ms: v["p50_ms"].as_f64(),
+        p99_ms: v["p99_ms"].as_f64(),
+        max_ms: v["max_ms"].as_f64(),
+        answered: v["answered"].as_u64(),
+        lost: v["lost"].as_u64(),
     }
-    let f = |k: &str| v[k].as_f64().map_or("-".into(), |x| format!("{x:.1}"));
+}
+
+/// One bridge's row.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct Row {
+    /// Its key (`socat_nodelay`, ...).
+    pub bridge: String,
+    /// What the table calls it.
+    pub name: String,
+    /// `rover ping`, unless the given build may lack TLS.
+    pub rover: Option<Ping>,
+    /// `bench/tcp_ping.py` (not on the bare pty).
+    pub python: Option<Ping>,
+}
+
+/// The bridges' versions.
+#[derive(Serialize, Deserialize, Debug, Clone, Default, PartialEq)]
+pub struct Versions {
+    /// `socat -V`.
+    pub socat: Option<String>,
+    /// `ser2net -v`.
+    pub ser2net: Option<String>,
+}
+
+/// What one run measured (`target/bench/network.json`).
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct Report {
+    /// The command that gives the figures.
+    pub command: String,
+    /// `release`, `debug` or `given`.
+    pub build: String,
+    /// NOPs a client.
+    pub count: u32,
+    /// The D23 wire limit, commands/s.
+    pub wire_limit_per_s: f64,
+    /// Cores of the machine.
+    pub cores: usize,
+    /// Other work on the machine slows the paced twin and the bridges.
+    pub load_average: Option<String>,
+    /// The bridges' versions.
+    pub versions: Versions,
+    /// One row a bridge.
+    pub rows: Vec<Row>,
+}
+
+fn cell(v: Option<&Ping>) -> String {
+    let Some(v) = v else {
+        return String::from("-");
+    };
+    let f = |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.1}"));
     format!(
         "{}/s, p50 {} ms, p99 {} ms, {} lost",
-        f("commands_per_s"),
-        f("p50_ms"),
-        f("p99_ms"),
-        v["lost"]
+        f(v.commands_per_s),
+        f(v.p50_ms),
+        f(v.p99_ms),
+        v.lost.map_or("-".into(), |l| l.to_string())
     )
+}
+
+/// The tools the task needs, installed with apt (as root) when missing.
+pub fn tools() -> Result<()> {
+    let have_ser2net = || util::have("ser2net") || Path::new("/usr/sbin/ser2net").exists();
+    if !["socat", "python3", "openssl"]
+        .iter()
+        .all(|t| util::have(t))
+        || !have_ser2net()
+    {
+        util::apt_install(&["socat", "ser2net", "openssl", "python3"])
+            .context("socat, ser2net, openssl and python3 are needed")?;
+    }
+    Ok(())
 }
 
 /// Runs the task.
 pub fn run(args: &Args) -> Result<()> {
-    for tool in ["socat", "python3", "openssl"] {
-        if !util::have(tool) {
-            bail!("`{tool}` is needed: apt-get install -y socat ser2net openssl python3");
-        }
-    }
-    if !util::have("ser2net") && !Path::new("/usr/sbin/ser2net").exists() {
-        bail!("`ser2net` is needed: apt-get install -y ser2net");
-    }
+    tools()?;
+    let report = measure(args, None)?;
+    let path = util::target_dir().join("bench/network.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    eprintln!("wrote {}", path.display());
+    print!("{}", markdown(&report));
+    Ok(())
+}
+
+/// Measures every bridge. `built` is a `rover` built with the feature
+/// `tls` (the release build of `cargo xtask bench`); without it, the task
+/// builds one or takes `--rover`.
+pub fn measure(args: &Args, built: Option<&Path>) -> Result<Report> {
     let profile = if args.debug { "debug" } else { "release" };
-    let rover = match &args.rover {
-        Some(path) => path.clone(),
-        None => {
+    let given = args.rover.is_some() && built.is_none();
+    let rover = match (&args.rover, built) {
+        (_, Some(path)) => path.to_path_buf(),
+        (Some(path), None) => path.clone(),
+        (None, None) => {
             let mut build = util::cargo();
             build.args([
                 "build",
@@ -320,9 +403,9 @@ pub fn run(args: &Args) -> Result<()> {
     for bridge in Bridge::ALL {
         eprintln!("bench-network: {}", bridge.name());
         let port = free_port()?;
-        let sdk = if matches!(bridge, Bridge::Ser2netTls) && args.rover.is_some() {
+        let sdk = if matches!(bridge, Bridge::Ser2netTls) && given {
             // A given build may have no TLS.
-            Value::Null
+            None
         } else {
             let _b = bridge.start(&pty, port, &scratch)?;
             let mut cmd = Command::new(&rover);
@@ -334,10 +417,10 @@ pub fn run(args: &Args) -> Result<()> {
                 _ => cmd.args(["--tcp", &format!("127.0.0.1:{port}")]),
             };
             cmd.args(["--baud", "115200", "ping", "--count", &count, "--json"]);
-            figures(&client_json(&mut cmd)?)
+            Some(figures(&client_json(&mut cmd)?))
         };
         let python_figures = match bridge {
-            Bridge::None => Value::Null,
+            Bridge::None => None,
             _ => {
                 let port = free_port()?;
                 let _b = bridge.start(&pty, port, &scratch)?;
@@ -348,53 +431,47 @@ pub fn run(args: &Args) -> Result<()> {
                 if matches!(bridge, Bridge::Ser2netTls) {
                     cmd.arg("--tls-ca").arg(&cert);
                 }
-                figures(&client_json(&mut cmd)?)
+                Some(figures(&client_json(&mut cmd)?))
             }
         };
-        rows.push(json!({
-            "bridge": bridge.key(),
-            "name": bridge.name(),
-            "rover": sdk,
-            "python": python_figures,
-        }));
+        rows.push(Row {
+            bridge: bridge.key().into(),
+            name: bridge.name().into(),
+            rover: sdk,
+            python: python_figures,
+        });
     }
     let _ = std::fs::remove_dir_all(&scratch);
 
-    let versions = json!({
-        "socat": first_line(Command::new("socat").arg("-V"), "socat version"),
-        "ser2net": first_line(Command::new(ser2net()).arg("-v"), "ser2net version"),
-    });
-    let report = json!({
-        "command": format!(
+    let versions = Versions {
+        socat: first_line(Command::new("socat").arg("-V"), "socat version"),
+        ser2net: first_line(Command::new(ser2net()).arg("-v"), "ser2net version"),
+    };
+    std::fs::create_dir_all(&out_dir)?;
+    Ok(Report {
+        command: format!(
             "cargo xtask bench-network --count {}{}{}",
             args.count,
             if args.debug { " --debug" } else { "" },
-            args.rover.as_ref().map_or(String::new(), |p| format!(" --rover {}", p.display()))
+            args.rover
+                .as_ref()
+                .filter(|_| given)
+                .map_or(String::new(), |p| format!(" --rover {}", p.display()))
         ),
-        "build": if args.rover.is_some() { "given" } else { profile },
-        "count": args.count,
-        "wire_limit_per_s": WIRE_LIMIT_PER_S,
-        "cores": std::thread::available_parallelism().map_or(0, |n| n.get()),
-        // Other work on the machine slows the paced twin and the bridges.
-        "load_average": std::fs::read_to_string("/proc/loadavg")
+        build: if given { "given" } else { profile }.into(),
+        count: args.count,
+        wire_limit_per_s: WIRE_LIMIT_PER_S,
+        cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
+        load_average: std::fs::read_to_string("/proc/loadavg")
             .ok()
             .and_then(|l| l.split_whitespace().next().map(String::from)),
-        "versions": versions,
-        "rows": rows,
-    });
-    std::fs::create_dir_all(&out_dir)?;
-    let path = out_dir.join("network.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    eprintln!("wrote {}", path.display());
-    print!("{}", markdown(&report));
-    Ok(())
+        versions,
+        rows,
+    })
 }
 
-fn first_line(cmd: &mut Command, containing: &str) -> Value {
-    let Ok(out) = cmd.stderr(Stdio::piped()).output() else {
-        return Value::Null;
-    };
+fn first_line(cmd: &mut Command, containing: &str) -> Option<String> {
+    let out = cmd.stderr(Stdio::piped()).output().ok()?;
     let text = format!(
         "{}{}",
         String::from_utf8_lossy(&out.stdout),
@@ -402,27 +479,27 @@ fn first_line(cmd: &mut Command, containing: &str) -> Value {
     );
     text.lines()
         .find(|l| l.contains(containing))
-        .map_or(Value::Null, |l| Value::String(l.trim().to_string()))
+        .map(|l| l.trim().to_string())
 }
 
 /// The figures as a Markdown table, one row a bridge.
-fn markdown(report: &Value) -> String {
+pub fn markdown(report: &Report) -> String {
     let mut t = format!(
         "{} NOPs a client through each bridge in front of the paced twin \
          (`rover sim --baud 115200 --pty-link`), loopback, {} build, load average {}; \
          wire limit {} commands/s (D23).\n\n\
          | bridge | `rover ping` (SDK) | Python socket client |\n|---|---|---|\n",
-        report["count"],
-        report["build"].as_str().unwrap_or("?"),
-        report["load_average"].as_str().unwrap_or("?"),
-        report["wire_limit_per_s"]
+        report.count,
+        report.build,
+        report.load_average.as_deref().unwrap_or("?"),
+        report.wire_limit_per_s
     );
-    for row in report["rows"].as_array().into_iter().flatten() {
+    for row in &report.rows {
         t.push_str(&format!(
             "| {} | {} | {} |\n",
-            row["name"].as_str().unwrap_or("?"),
-            cell(&row["rover"]),
-            cell(&row["python"])
+            row.name,
+            cell(row.rover.as_ref()),
+            cell(row.python.as_ref())
         ));
     }
     t
@@ -445,15 +522,23 @@ mod tests {
 
     #[test]
     fn table_cells() {
-        let report = json!({
-            "count": 10,
-            "wire_limit_per_s": 174.5,
-            "rows": [{
-                "name": "socat",
-                "rover": {"commands_per_s": 160.04, "p50_ms": 5.86, "p99_ms": 9.0, "lost": 0},
-                "python": null,
+        let report = Report {
+            command: "cargo xtask bench-network --count 10".into(),
+            build: "release".into(),
+            count: 10,
+            wire_limit_per_s: 174.5,
+            cores: 2,
+            load_average: Some("0.50".into()),
+            versions: Versions::default(),
+            rows: vec![Row {
+                bridge: "socat_default".into(),
+                name: "socat".into(),
+                rover: Some(figures(&serde_json::json!(
+                    {"commands_per_s": 160.04, "p50_ms": 5.86, "p99_ms": 9.0, "lost": 0}
+                ))),
+                python: None,
             }],
-        });
+        };
         let t = markdown(&report);
         assert!(
             t.contains("| socat | 160.0/s, p50 5.9 ms, p99 9.0 ms, 0 lost | - |"),

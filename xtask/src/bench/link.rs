@@ -26,6 +26,8 @@ use std::time::Duration;
 pub const REQUIREMENTS: &str = "bench/requirements.txt";
 /// The peer client.
 pub const PEER: &str = "bench/pyserial_ping.py";
+/// The client on the `roverhat` Python package.
+pub const PYTHON: &str = "bench/python_ping.py";
 
 /// A link setting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -44,6 +46,8 @@ pub enum Client {
     Sdk,
     /// `bench/pyserial_ping.py`.
     Pyserial,
+    /// `bench/python_ping.py` (the `roverhat` Python package).
+    Python,
 }
 
 impl Client {
@@ -52,6 +56,7 @@ impl Client {
         match self {
             Client::Sdk => "SDK (`rover ping`)",
             Client::Pyserial => "pyserial",
+            Client::Python => "roverhat (Python)",
         }
     }
 }
@@ -396,7 +401,16 @@ pub(super) fn rover(ctx: &mut Ctx) -> Result<PathBuf> {
         return Ok(r.clone());
     }
     proc::run(
-        util::cargo().args(["build", "-q", "--release", "-p", "roverhat-cli"]),
+        // With TLS: the network section's `tls://` row needs it.
+        util::cargo().args([
+            "build",
+            "-q",
+            "--release",
+            "-p",
+            "roverhat-cli",
+            "--features",
+            "tls",
+        ]),
         Duration::from_secs(45 * 60),
     )?;
     let r = util::target_dir().join("release/rover");
@@ -404,12 +418,12 @@ pub(super) fn rover(ctx: &mut Ctx) -> Result<PathBuf> {
     Ok(r)
 }
 
-fn venv_python() -> PathBuf {
+pub(super) fn venv_python() -> PathBuf {
     util::target_dir().join("bench-venv/bin/python")
 }
 
 /// The venv with the pinned pyserial, made when missing.
-fn make_peer() -> Result<Peer> {
+pub(super) fn make_peer() -> Result<Peer> {
     let requirements = std::fs::read_to_string(REQUIREMENTS)
         .with_context(|| format!("cannot read {REQUIREMENTS}"))?;
     let want = pinned(&requirements, "pyserial")
@@ -479,9 +493,16 @@ fn client_run(twin: &mut Twin, rover: &Path, client: Client, round: u32, n: u32)
                 .args(["ping", "--count", &n.to_string(), "--json"]);
             c
         }
-        Client::Pyserial => {
+        Client::Pyserial | Client::Python => {
+            let script = if client == Client::Python {
+                PYTHON
+            } else {
+                PEER
+            };
             let mut c = Command::new(venv_python());
-            c.arg(PEER).arg(&twin.pty).args(["--count", &n.to_string()]);
+            c.arg(script)
+                .arg(&twin.pty)
+                .args(["--count", &n.to_string()]);
             c
         }
     };
@@ -495,7 +516,7 @@ fn client_run(twin: &mut Twin, rover: &Path, client: Client, round: u32, n: u32)
     let (twin1, pre1) = (twin.cpu_s(), twin.preempted());
     let parsed = match client {
         Client::Sdk => parse_sdk(&c.stdout),
-        Client::Pyserial => parse_pyserial(&c.stdout),
+        Client::Pyserial | Client::Python => parse_pyserial(&c.stdout),
     };
     let p = match parsed {
         Ok(p) => p,
@@ -550,19 +571,7 @@ pub fn measure(ctx: &mut Ctx, setting: Setting) -> Result<Measured<Set>> {
     if peer.is_some() {
         clients.push(Client::Pyserial);
     }
-    let mut twin = Twin::start(&rover, baud, &ctx.work, name)?;
-    let mut runs = Vec::new();
-    for &c in &clients {
-        eprintln!("bench: {name}: {c:?} start-up run");
-        runs.push(client_run(&mut twin, &rover, c, 0, 1)?);
-    }
-    for round in 1..=rounds {
-        for &c in &clients {
-            eprintln!("bench: {name}: {c:?} round {round}, {count} commands");
-            runs.push(client_run(&mut twin, &rover, c, round, count)?);
-        }
-    }
-    drop(twin);
+    let runs = rounds_of(ctx, &rover, baud, name, &clients, count, rounds)?;
     Ok(Measured::Measured(Set {
         baud,
         count,
@@ -571,6 +580,33 @@ pub fn measure(ctx: &mut Ctx, setting: Setting) -> Result<Measured<Set>> {
         peer_missing,
         runs,
     }))
+}
+
+/// Starts the twin, runs a start-up run of each client, then the rounds,
+/// clients taking turns.
+pub(super) fn rounds_of(
+    ctx: &Ctx,
+    rover: &Path,
+    baud: Option<u32>,
+    name: &str,
+    clients: &[Client],
+    count: u32,
+    rounds: u32,
+) -> Result<Vec<Run>> {
+    let mut twin = Twin::start(rover, baud, &ctx.work, name)?;
+    let mut runs = Vec::new();
+    for &c in clients {
+        eprintln!("bench: {name}: {c:?} start-up run");
+        runs.push(client_run(&mut twin, rover, c, 0, 1)?);
+    }
+    for round in 1..=rounds {
+        for &c in clients {
+            eprintln!("bench: {name}: {c:?} round {round}, {count} commands");
+            runs.push(client_run(&mut twin, rover, c, round, count)?);
+        }
+    }
+    drop(twin);
+    Ok(runs)
 }
 
 #[cfg(test)]
@@ -616,7 +652,7 @@ pub(super) mod tests {
         assert_eq!(pinned("pyserial>=3", "pyserial"), None);
     }
 
-    fn run(client: Client, round: u32, sent: u32, elapsed: f64, p50: f64, cpu: f64) -> Run {
+    pub fn run(client: Client, round: u32, sent: u32, elapsed: f64, p50: f64, cpu: f64) -> Run {
         Run {
             client,
             round,

@@ -20,6 +20,12 @@
 //! | `sim_speed` | virtual over real time of the twin unpaced (`twin_speed`) |
 //! | `footprint` | flash and RAM on `thumbv7em-none-eabihf` of the minimal board and the QEMU board image (as `cargo xtask footprint`) |
 //! | `qemu` | `rover ping` against the board image on QEMU `mps2-an386` beside the twin, unpaced and at 115200 baud |
+//! | `network` | `rover ping` and `bench/tcp_ping.py` through socat and ser2net in front of the paced twin (as `cargo xtask bench-network`) |
+//! | `fleet` | 100 twins, each with its MQTT bridge, through one local mosquitto, beside one bridge alone (as `cargo xtask bench-fleet`) |
+//! | `python` | `bench/python_ping.py` (the `roverhat` package, `pip install .`) beside `bench/pyserial_ping.py`, one paced twin |
+//!
+//! `--only NAME,... --from FIGURES.json` measures those sections and keeps
+//! the others' figures from the earlier run ([`merge`]).
 //!
 //! The link sections (`uart_sim`, `pyserial_peer`, `host_overhead`) build
 //! the release `rover` once and run `rover sim` in the background; a guard
@@ -39,13 +45,16 @@ mod accumulators;
 mod callgrind;
 mod divan;
 mod firmware_core;
+mod fleet;
 mod footprint;
 mod host_overhead;
 mod link;
 mod machine;
 mod md;
+mod network;
 mod proc;
 mod pyserial_peer;
+mod python;
 mod qemu;
 mod sim_speed;
 mod twin;
@@ -58,7 +67,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// The sections, in report order.
-pub const SECTIONS: [&str; 10] = [
+pub const SECTIONS: [&str; 13] = [
     "machine",
     "accumulators",
     "firmware_core",
@@ -69,6 +78,9 @@ pub const SECTIONS: [&str; 10] = [
     "sim_speed",
     "footprint",
     "qemu",
+    "network",
+    "fleet",
+    "python",
 ];
 
 /// Options of `cargo xtask bench`.
@@ -91,9 +103,11 @@ pub struct Args {
     /// failing
     #[arg(long)]
     pub skip: bool,
-    /// Render the report from a figures file of an earlier run (its
-    /// `target/bench/figures.json`), measuring nothing
-    #[arg(long, value_name = "FIGURES.json", conflicts_with_all = ["quick", "only", "skip"])]
+    /// The figures of an earlier run (its `target/bench/figures.json`).
+    /// Alone: render them, measuring nothing. With `--only`: measure those
+    /// sections and keep every other section's figures from the file (the
+    /// merge is written to `target/bench/figures.json`)
+    #[arg(long, value_name = "FIGURES.json")]
     pub from: Option<PathBuf>,
 }
 
@@ -167,6 +181,15 @@ pub struct Report {
     pub footprint: Option<Measured<footprint::Figures>>,
     /// `rover ping` against QEMU and the twin.
     pub qemu: Option<Measured<qemu::Figures>>,
+    /// Bridges in front of the paced twin.
+    #[serde(default)]
+    pub network: Option<Measured<crate::network::Report>>,
+    /// Twins through mosquitto.
+    #[serde(default)]
+    pub fleet: Option<Measured<crate::fleet::Report>>,
+    /// The Python package beside pyserial.
+    #[serde(default)]
+    pub python: Option<Measured<link::Set>>,
     /// Wall time of the whole run, s.
     pub run_time_s: u64,
 }
@@ -212,17 +235,25 @@ pub fn run(args: &Args) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| util::root().join("BENCHMARKS.md"));
-    let report = match &args.from {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
-            serde_json::from_str(&text)
-                .with_context(|| format!("{} is not a figures file", path.display()))?
+    let earlier = match &args.from {
+        Some(path) => Some(read_figures(path)?),
+        None => None,
+    };
+    let report = match earlier {
+        Some(earlier) if args.only.is_empty() => {
+            if args.quick || args.skip {
+                bail!("--from without --only measures nothing: --quick and --skip need --only");
+            }
+            earlier
         }
-        None => {
+        earlier => {
             let sections = select(&args.only)?;
             proc::stop_children_on_interrupt()?;
-            let report = measure(args, sections)?;
+            let fresh = measure(args, sections)?;
+            let report = match earlier {
+                Some(e) => merge(e, fresh),
+                None => fresh,
+            };
             let json = util::target_dir().join("bench/figures.json");
             std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
                 .with_context(|| format!("cannot write {}", json.display()))?;
@@ -234,6 +265,66 @@ pub fn run(args: &Args) -> Result<()> {
         .with_context(|| format!("cannot write {}", out.display()))?;
     eprintln!("bench: wrote {} ({} s)", out.display(), report.run_time_s);
     Ok(())
+}
+
+fn read_figures(path: &std::path::Path) -> Result<Report> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not a figures file", path.display()))
+}
+
+/// The figures of `fresh` for the sections it ran, those of `earlier` for
+/// every other section; the sections of both, in report order. The machine
+/// and run time are `fresh`'s; `quick` if either was.
+pub fn merge(earlier: Report, fresh: Report) -> Report {
+    let ran = |names: &[&str]| names.iter().any(|n| fresh.sections.iter().any(|s| s == n));
+    fn pick<T>(take: bool, fresh: Option<T>, earlier: Option<T>) -> Option<T> {
+        if take {
+            fresh
+        } else {
+            earlier
+        }
+    }
+    let sections = SECTIONS
+        .iter()
+        .filter(|s| {
+            fresh
+                .sections
+                .iter()
+                .chain(&earlier.sections)
+                .any(|x| x == *s)
+        })
+        .map(|s| (*s).to_string())
+        .collect();
+    Report {
+        quick: fresh.quick || earlier.quick,
+        sections,
+        accumulators: pick(
+            ran(&["accumulators"]),
+            fresh.accumulators,
+            earlier.accumulators,
+        ),
+        firmware_core: pick(
+            ran(&["firmware_core"]),
+            fresh.firmware_core,
+            earlier.firmware_core,
+        ),
+        callgrind: pick(ran(&["callgrind"]), fresh.callgrind, earlier.callgrind),
+        paced: pick(
+            ran(&["uart_sim", "pyserial_peer"]),
+            fresh.paced,
+            earlier.paced,
+        ),
+        unpaced: pick(ran(&["host_overhead"]), fresh.unpaced, earlier.unpaced),
+        sim_speed: pick(ran(&["sim_speed"]), fresh.sim_speed, earlier.sim_speed),
+        footprint: pick(ran(&["footprint"]), fresh.footprint, earlier.footprint),
+        qemu: pick(ran(&["qemu"]), fresh.qemu, earlier.qemu),
+        network: pick(ran(&["network"]), fresh.network, earlier.network),
+        fleet: pick(ran(&["fleet"]), fresh.fleet, earlier.fleet),
+        python: pick(ran(&["python"]), fresh.python, earlier.python),
+        machine: fresh.machine,
+        run_time_s: fresh.run_time_s,
+    }
 }
 
 /// The sections to run: `machine` and those of `--only` in report order,
@@ -281,6 +372,9 @@ fn measure(args: &Args, sections: Vec<String>) -> Result<Report> {
         sim_speed: None,
         footprint: None,
         qemu: None,
+        network: None,
+        fleet: None,
+        python: None,
         run_time_s: 0,
     };
     for s in &sections {
@@ -306,6 +400,9 @@ fn measure_one(ctx: &mut Ctx, r: &mut Report, section: &str) -> Result<()> {
         "sim_speed" => r.sim_speed = Some(sim_speed::measure(ctx)?),
         "footprint" => r.footprint = Some(footprint::measure(ctx)?),
         "qemu" => r.qemu = Some(qemu::measure(ctx)?),
+        "network" => r.network = Some(network::measure(ctx)?),
+        "fleet" => r.fleet = Some(fleet::measure(ctx)?),
+        "python" => r.python = Some(python::measure(ctx)?),
         other => bail!("no such section: {other}"),
     }
     Ok(())
@@ -361,6 +458,9 @@ pub fn render(r: &Report) -> String {
             "sim_speed" => section(sim_speed::TITLE, r.sim_speed.as_ref(), sim_speed::render),
             "footprint" => section(footprint::TITLE, r.footprint.as_ref(), footprint::render),
             "qemu" => section(qemu::TITLE, r.qemu.as_ref(), qemu::render),
+            "network" => section(network::TITLE, r.network.as_ref(), network::render),
+            "fleet" => section(fleet::TITLE, r.fleet.as_ref(), fleet::render),
+            "python" => section(python::TITLE, r.python.as_ref(), python::render),
             _ => String::new(),
         });
     }

@@ -4,6 +4,9 @@ use super::divan::{Row, Unit};
 use super::link::{self, Client};
 use super::*;
 
+#[path = "tests_more.rs"]
+mod more;
+
 fn bytes_row(path: &str, mb_s: f64) -> Row {
     Row {
         path: path.into(),
@@ -102,6 +105,9 @@ pub fn report() -> Report {
             board: image("board", 20480, 8, 3064, 32, 8),
         })),
         qemu: Some(Measured::Measured(qemu::tests::figures())),
+        network: Some(Measured::Measured(more::network())),
+        fleet: Some(Measured::Measured(more::fleet())),
+        python: Some(Measured::Measured(more::python())),
         run_time_s: 101,
     }
 }
@@ -151,6 +157,9 @@ fn sections_come_in_report_order() {
             "## Simulator speed factor",
             "## Firmware footprint",
             "## The firmware on an emulated board (QEMU mps2-an386)",
+            "## Network bridges (socat, ser2net)",
+            "## Fleet over MQTT (mosquitto)",
+            "## roverhat Python package",
         ]
     );
     assert!(md.starts_with("# Benchmarks\n"));
