@@ -33,7 +33,7 @@
 //! child runs under a time limit.
 //!
 //! A missing tool (valgrind, python3-venv, the thumb target, llvm-size,
-//! qemu-system-arm) is
+//! qemu-system-arm, socat, ser2net, mosquitto; maturin comes from PyPI) is
 //! installed when possible (apt as root) and otherwise fails the run;
 //! `--skip` reports that section as not measured instead.
 //!
@@ -87,13 +87,16 @@ pub const SECTIONS: [&str; 13] = [
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Fewer divan samples, only the headline callgrind runs, short link
-    /// runs (200 paced commands a client, one round)
+    /// runs (200 paced commands a client, one round), 100 NOPs through each
+    /// bridge, 3 s a fleet run
     #[arg(long)]
     pub quick: bool,
     /// Where to write the report [default: BENCHMARKS.md at the root]
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
-    /// Run only these sections (machine is always included)
+    /// Run only these sections (machine is always included); with
+    /// `--from FIGURES.json`, keep every other section's figures from that
+    /// earlier run
     #[arg(long, value_name = "NAME,...", value_delimiter = ',')]
     pub only: Vec<String>,
     /// Print the section names and exit
