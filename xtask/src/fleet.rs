@@ -471,9 +471,18 @@ pub fn measure(args: &Args, rover: &Path) -> Result<Report> {
             n *= 2;
         }
     }
-    let version = util::output(Command::new(mosquitto()).arg("-h"))
+    // `mosquitto -h` exits 3 after its version line.
+    let version = Command::new(mosquitto())
+        .arg("-h")
+        .stderr(Stdio::null())
+        .output()
         .ok()
-        .and_then(|s| s.lines().next().map(str::to_owned))
+        .and_then(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .next()
+                .map(str::to_owned)
+        })
         .unwrap_or_default();
     drop(broker);
     std::fs::create_dir_all(&out_dir)?;

@@ -61,6 +61,11 @@ pub fn render(r: &Report) -> String {
         bar.row([run.label.clone(), md::verdict(run.passes()).to_string()]);
     }
     s.push_str(&bar.render());
-    s.push_str(&md::para(&format!("{}; {} cores.", r.broker, r.cores)));
+    let broker = if r.broker.is_empty() {
+        "mosquitto (version unknown)"
+    } else {
+        &r.broker
+    };
+    s.push_str(&md::para(&format!("{broker}; {} cores.", r.cores)));
     s
 }

@@ -103,7 +103,7 @@ pub fn render(set: &Set) -> String {
         "`{PYTHON}` sends NOP through `roverhat.Rover.nop()` (the SDK's discipline, \
          in the package built with `pip install .`); `{PEER}` with pyserial alone, as \
          in the section on the peer. Both in one venv{}, against one paced twin, \
-         {} rounds of {} commands, clients taking turns. CPU per command: the client \
+         clients taking turns; rounds: {}, commands a round: {}. CPU per command: the client \
          process's user + system time (`getrusage` of the waited child) less that of \
          a 1-command run, over the commands.",
         set.peer
