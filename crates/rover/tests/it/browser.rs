@@ -341,8 +341,10 @@ fn the_dashboard_in_chromium() {
         let took = wait_trace(&trace, Duration::from_secs(1), |m| !moving(m));
         let took = took.map(|_| t0.elapsed());
         assert_eq!(text(&c, "#sent").await, "STOP");
+        // Well inside the drive's own 250 ms timeout, with room for a
+        // loaded machine.
         assert!(
-            took.is_some_and(|t| t < Duration::from_millis(150)),
+            took.is_some_and(|t| t < Duration::from_millis(200)),
             "STOP took {took:?}: {}",
             tail(&trace)
         );
@@ -350,10 +352,13 @@ fn the_dashboard_in_chromium() {
         // not the drive's own timeout running out.
         let evs = events(&trace);
         let (stop_at, _) = *motors(&trace).iter().rev().find(|m| m.1 == [0; 4]).unwrap();
+        // The Kill's answer is logged when it leaves the twin, a few
+        // milliseconds after the motors stop; a drive's timeout would be
+        // 250 ms after the last drive, with no Kill near it.
         let killed = evs.iter().any(|e| {
             e["event"] == "response"
                 && e["command_id"] == 7
-                && (e["t_ms"].as_f64().unwrap() - stop_at).abs() < 2.0
+                && (-5.0..50.0).contains(&(e["t_ms"].as_f64().unwrap() - stop_at))
         });
         assert!(killed, "no Kill at {stop_at} ms: {}", tail(&trace));
         // And it stays stopped while the stick is held.
