@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 use clap::Args;
 use roverhat::{Error, LinkKind};
 use roverhat_protocol::frame::{COMMAND_FRAME_LEN, RESPONSE_FRAME_LEN};
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::link::LinkArgs;
 use crate::output::{millis_text, millis_value};
@@ -180,21 +180,40 @@ fn wire_note(baud: Option<u32>, is_ble: bool) -> String {
 fn summary_json(s: &PingSummary, link: &str, baud: Option<u32>, is_ble: bool) -> Value {
     let ms = |d: Option<Duration>| d.map_or(Value::Null, millis_value);
     let limit = baud.map(wire_limit_per_s);
-    json!({
-        "link": link,
-        "sent": s.sent,
-        "answered": s.answered,
-        "lost": s.sent - s.answered,
-        "min_ms": ms(s.latencies.first().copied()),
-        "p50_ms": ms(s.percentile(0.5)),
-        "p99_ms": ms(s.percentile(0.99)),
-        "max_ms": ms(s.latencies.last().copied()),
-        "elapsed_ms": millis_value(s.elapsed),
-        "commands_per_s": round1(s.rate()),
-        "wire_baud": baud,
-        "wire_limit_per_s": limit.map(round1),
-        "wire_limit": wire_note(baud, is_ble),
+    serde_json::to_value(PingJson {
+        link,
+        sent: s.sent,
+        answered: s.answered,
+        lost: s.sent - s.answered,
+        min_ms: ms(s.latencies.first().copied()),
+        p50_ms: ms(s.percentile(0.5)),
+        p99_ms: ms(s.percentile(0.99)),
+        max_ms: ms(s.latencies.last().copied()),
+        elapsed_ms: millis_value(s.elapsed),
+        commands_per_s: round1(s.rate()),
+        wire_baud: baud,
+        wire_limit_per_s: limit.map(round1),
+        wire_limit: wire_note(baud, is_ble),
     })
+    .unwrap_or(Value::Null)
+}
+
+/// `rover ping --json`: the summary line.
+#[derive(serde::Serialize)]
+struct PingJson<'a> {
+    link: &'a str,
+    sent: u32,
+    answered: u32,
+    lost: u32,
+    min_ms: Value,
+    p50_ms: Value,
+    p99_ms: Value,
+    max_ms: Value,
+    elapsed_ms: Value,
+    commands_per_s: Value,
+    wire_baud: Option<u32>,
+    wire_limit_per_s: Option<Value>,
+    wire_limit: String,
 }
 
 fn round1(v: f64) -> Value {

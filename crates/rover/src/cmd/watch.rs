@@ -26,7 +26,7 @@ use std::time::{Duration, Instant, UNIX_EPOCH};
 use clap::{Args, ValueEnum};
 use roverhat::{LinkKind, Reading, Rover, Source, Switch};
 use roverhat_protocol::units;
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::link::LinkArgs;
 use crate::output::{f32_value, sensor_json};
@@ -131,14 +131,29 @@ pub fn json_row(seq: u64, t: Duration, r: &Reading) -> Value {
         Source::Uart => Value::Null,
         Source::Ble { index } => index.into(),
     };
-    json!({
-        "seq": seq,
-        "t_s": f32_value(t.as_secs_f32()),
-        "time_unix_ms": unix_ms,
-        "source": match r.source { Source::Uart => "uart", Source::Ble { .. } => "ble" },
-        "ble_index": ble_index,
-        "sensors": sensor_json(&r.raw),
+    serde_json::to_value(RowJson {
+        seq,
+        t_s: f32_value(t.as_secs_f32()),
+        time_unix_ms: unix_ms,
+        source: match r.source {
+            Source::Uart => "uart",
+            Source::Ble { .. } => "ble",
+        },
+        ble_index,
+        sensors: sensor_json(&r.raw),
     })
+    .unwrap_or(Value::Null)
+}
+
+/// One line of `rover watch --format json`.
+#[derive(serde::Serialize)]
+struct RowJson {
+    seq: u64,
+    t_s: Value,
+    time_unix_ms: u64,
+    source: &'static str,
+    ble_index: Value,
+    sensors: serde_json::Map<String, Value>,
 }
 
 /// `rover watch`.
