@@ -54,7 +54,8 @@ impl PtyLink {
     /// # Errors
     /// The system's error if no terminal can be had, or
     /// [`io::ErrorKind::AlreadyExists`] if `symlink` names something that
-    /// is not a symlink.
+    /// is not a symlink, or a symlink to a pseudo-terminal that is still
+    /// open (another twin serves that path).
     pub fn open(symlink: Option<&Path>) -> io::Result<PtyLink> {
         let master = posix_openpt(OFlag::O_RDWR | OFlag::O_NOCTTY).map_err(nix_err)?;
         grantpt(&master).map_err(nix_err)?;
@@ -89,7 +90,24 @@ impl PtyLink {
 
     fn make_symlink(&mut self, path: &Path) -> io::Result<()> {
         match std::fs::symlink_metadata(path) {
-            Ok(meta) if meta.file_type().is_symlink() => std::fs::remove_file(path)?,
+            // A link to a live pseudo-terminal is another twin's: taking it
+            // over would strand that twin (and its exit would delete ours).
+            // A dangling one was left by a twin that died: replace it.
+            Ok(meta) if meta.file_type().is_symlink() => {
+                if std::fs::metadata(path).is_ok() {
+                    let target = std::fs::read_link(path).unwrap_or_default();
+                    return Err(io::Error::new(
+                        io::ErrorKind::AlreadyExists,
+                        format!(
+                            "{} is already served (it links to {}, which is open): stop \
+                             that twin or choose another path",
+                            path.display(),
+                            target.display()
+                        ),
+                    ));
+                }
+                std::fs::remove_file(path)?;
+            }
             Ok(_) => {
                 return Err(io::Error::new(
                     io::ErrorKind::AlreadyExists,
@@ -263,6 +281,11 @@ mod tests {
         let mut host = open_host(&path);
         host.write_all(b"x").unwrap();
         drop(host);
+        // A second twin on the same path is refused, and the first keeps it.
+        let e = PtyLink::open(Some(&path)).unwrap_err();
+        assert_eq!(e.kind(), io::ErrorKind::AlreadyExists);
+        assert!(e.to_string().contains("already served"), "{e}");
+        assert_eq!(std::fs::read_link(&path).unwrap(), link.slave_path());
         drop(link);
         assert!(std::fs::symlink_metadata(&path).is_err());
         // A regular file is never replaced.
