@@ -220,6 +220,9 @@ fn round1(v: f64) -> Value {
     crate::output::decimal_value(&format!("{v:.1}"))
 }
 
+/// A run more than this much faster than the wire limit was not paced.
+const UNPACED_MARGIN: f64 = 1.05;
+
 fn summary_text(s: &PingSummary, link: &str, baud: Option<u32>, is_ble: bool) -> String {
     let mut t = format!(
         "ping {link}: {} NOPs sent, {} answered, {} lost\n",
@@ -247,6 +250,17 @@ fn summary_text(s: &PingSummary, link: &str, baud: Option<u32>, is_ble: bool) ->
         s.elapsed.as_secs_f64()
     ));
     match baud {
+        // Faster than the wire allows: whatever is at the other end (an
+        // unpaced twin, a USB adapter looped back) is not a UART at this
+        // baud rate, so the fraction would mean nothing.
+        Some(b) if s.rate() > UNPACED_MARGIN * wire_limit_per_s(b) => {
+            t.push_str(&format!(
+                "wire limit  {:.1} commands/s at {b} baud (D23), but this run went faster: the \
+                 other end is not paced like a UART (an unpaced twin? start it with \
+                 `rover sim --baud {b}`), so no fraction of the limit is given\n",
+                wire_limit_per_s(b)
+            ));
+        }
         Some(b) => {
             let limit = wire_limit_per_s(b);
             t.push_str(&format!(
@@ -303,5 +317,20 @@ mod tests {
         };
         assert_eq!(empty.percentile(0.5), None);
         assert!(summary_json(&empty, "l", None, true)["p50_ms"].is_null());
+    }
+
+    #[test]
+    fn a_run_faster_than_the_wire_gives_no_fraction_and_says_how_to_pace() {
+        // 1000 NOPs in a second on a "115200-baud" port: an unpaced twin.
+        let s = PingSummary {
+            sent: 1000,
+            answered: 1000,
+            latencies: vec![Duration::from_micros(900); 1000],
+            elapsed: Duration::from_secs(1),
+        };
+        let t = summary_text(&s, "serial ./r.pty @115200", Some(115_200), false);
+        assert!(!t.contains('%'), "{t}");
+        assert!(t.contains("not paced like a UART"), "{t}");
+        assert!(t.contains("rover sim --baud 115200"), "{t}");
     }
 }

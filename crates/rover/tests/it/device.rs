@@ -431,8 +431,11 @@ fn ping_json() {
     let (out, _, code) = run_on(&s, "--baud 115200 ping --count 5");
     assert_eq!(code, 0);
     assert!(out.contains("wire limit  174.5 commands/s"), "{out}");
+    // The fake board is not paced: faster than the wire, the run says so
+    // instead of giving a fraction (on a slow machine it may not be faster).
     assert!(
-        out.contains("27+39 bytes at 10 bits a byte at 115200 baud"),
+        out.contains("27+39 bytes at 10 bits a byte at 115200 baud")
+            || out.contains("rover sim --baud 115200"),
         "{out}"
     );
     let (out, _, _) = run_on(&s, "ping --count 5");
