@@ -224,16 +224,24 @@ fn rate(v: &Value) -> f64 {
 }
 
 /// 1000 NOPs, none lost, at `min_share` of the wire limit or better.
+///
+/// Every run must lose nothing. The rate may take up to three runs: a
+/// loaded machine can stall the twin or the bridge for a few milliseconds
+/// here and there, while what this guards against (Nagle and delayed ACKs,
+/// 40 ms a round trip) is slow on every run.
 fn thousand_nops(port: u16, min_share: f64, what: &str) {
-    let (v, code) = ping(port, 1000, &[]);
-    eprintln!("{what}: {v}");
-    assert_eq!(code, 0, "{what}: {v}");
-    assert_eq!(v["lost"], 0, "{what}: {v}");
-    assert!(
-        rate(&v) >= min_share * WIRE_LIMIT_PER_S,
-        "{what}: {} commands/s, wanted {min_share} of {WIRE_LIMIT_PER_S}: {v}",
-        rate(&v)
-    );
+    let mut rates = Vec::new();
+    for _ in 0..3 {
+        let (v, code) = ping(port, 1000, &[]);
+        eprintln!("{what}: {v}");
+        assert_eq!(code, 0, "{what}: {v}");
+        assert_eq!(v["lost"], 0, "{what}: {v}");
+        rates.push(rate(&v));
+        if rate(&v) >= min_share * WIRE_LIMIT_PER_S {
+            return;
+        }
+    }
+    panic!("{what}: {rates:?} commands/s in three runs, wanted {min_share} of {WIRE_LIMIT_PER_S}");
 }
 
 #[test]
