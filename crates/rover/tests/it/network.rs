@@ -229,9 +229,12 @@ fn rate(v: &Value) -> f64 {
 /// loaded machine can stall the twin or the bridge for a few milliseconds
 /// here and there, while what this guards against (Nagle and delayed ACKs,
 /// 40 ms a round trip) is slow on every run.
-fn thousand_nops(port: u16, min_share: f64, what: &str) {
+fn thousand_nops(port: u16, min_share: f64, what: &str, mut again: impl FnMut()) {
     let mut rates = Vec::new();
-    for _ in 0..3 {
+    for run in 0..3 {
+        if run > 0 {
+            again();
+        }
         let (v, code) = ping(port, 1000, &[]);
         eprintln!("{what}: {v}");
         assert_eq!(code, 0, "{what}: {v}");
@@ -253,8 +256,12 @@ fn socat_as_first_started_runs_near_the_wire_rate() {
     let dir = Scratch::new("socat");
     let (_twin, pty) = twin(&dir.0);
     let port = free_port();
-    let _bridge = socat(&pty, port, false);
-    thousand_nops(port, 0.9, "socat, default");
+    // socat serves one connection and exits: a second run needs a new one.
+    let mut bridge = Some(socat(&pty, port, false));
+    thousand_nops(port, 0.9, "socat, default", || {
+        drop(bridge.take());
+        bridge = Some(socat(&pty, port, false));
+    });
 }
 
 #[test]
@@ -267,7 +274,7 @@ fn ser2net_documented_config_runs_near_the_wire_rate() {
     let (_twin, pty) = twin(&dir.0);
     let port = free_port();
     let _bridge = ser2net(&dir.0, &documented_ser2net(&pty, port), port);
-    thousand_nops(port, 0.8, "ser2net, documented");
+    thousand_nops(port, 0.8, "ser2net, documented", || {});
 }
 
 #[test]
@@ -281,7 +288,7 @@ fn ser2net_as_first_configured_loses_nothing() {
     let port = free_port();
     let _bridge = ser2net(&dir.0, &default_ser2net(&pty, port), port);
     // Its own character delay and Nagle cost speed, but no answer.
-    thousand_nops(port, 0.0, "ser2net, default");
+    thousand_nops(port, 0.0, "ser2net, default", || {});
 }
 
 #[test]
