@@ -428,6 +428,11 @@ struct Harness {
     /// What the board drives, from the `Motors` outputs.
     applied: [i8; 4],
     dropped_before: u32,
+    /// Host access just before the latest input: what a telemetry
+    /// notification emitted ahead of a reset in the same drain was sent
+    /// under (a catch-up over several deadlines can fire telemetry, then
+    /// the reset that ends the link).
+    access_before: HostAccess,
 }
 
 /// What one drain of the outputs held.
@@ -457,6 +462,7 @@ impl Harness {
             unanswered: VecDeque::new(),
             applied: [0; 4],
             dropped_before: 0,
+            access_before: HostAccess::InsufficientAuthentication,
         };
         let d = h.drain();
         assert!(d.reset, "power-on gives Output::Reset");
@@ -472,6 +478,8 @@ impl Harness {
 
     fn drain(&mut self) -> Drained {
         let mut d = Drained::default();
+        // Telemetry notifications seen before any reset in this drain.
+        let mut ahead = 0u32;
         while let Some(out) = self.dev.poll_output() {
             match out {
                 Output::Uart(bytes) => {
@@ -482,11 +490,15 @@ impl Harness {
                     d.ble_responses.push(r.command_id)
                 }
                 Output::BleNotify(Notification::Telemetry(_)) => {
-                    assert_eq!(
-                        self.dev.host_access(),
-                        HostAccess::Granted,
-                        "telemetry to a host without access (D25)"
-                    );
+                    if d.reset {
+                        assert_eq!(
+                            self.dev.host_access(),
+                            HostAccess::Granted,
+                            "telemetry after a reset to a host without access (D25)"
+                        );
+                    } else {
+                        ahead += 1;
+                    }
                 }
                 Output::Motors(m) => {
                     for t in m {
@@ -502,6 +514,20 @@ impl Harness {
                 }
                 Output::Leds(_) | Output::NvmWrite(_) | Output::Ble(_) => {}
             }
+        }
+        if ahead > 0 {
+            // Ahead of a reset, a notification went out under the access
+            // held before the input; without a reset, under the one now.
+            let access = if d.reset {
+                self.access_before
+            } else {
+                self.dev.host_access()
+            };
+            assert_eq!(
+                access,
+                HostAccess::Granted,
+                "telemetry to a host without access (D25)"
+            );
         }
         assert_eq!(
             self.applied,
@@ -519,6 +545,7 @@ impl Harness {
 
     /// Handles deadlines due now and drains, checking what comes out.
     fn timeouts(&mut self) {
+        self.access_before = self.dev.host_access();
         self.dev.handle_timeout(self.stamp());
         let d = self.drain();
         assert!(d.uart.is_empty(), "a UART response without a frame");
@@ -559,6 +586,7 @@ impl Harness {
                 Feed::Dropped { rest: r, .. } => rest = r,
             }
         }
+        self.access_before = self.dev.host_access();
         self.dev.handle(self.stamp(), Input::Uart(bytes));
         let d = self.drain();
         assert!(d.ble_responses.is_empty());
@@ -599,10 +627,14 @@ impl Harness {
         let hosts = self.dev.settings().hosts;
         let window = self.dev.pairing_open(self.stamp());
         let motors = self.applied;
+        self.access_before = self.dev.host_access();
         self.dev.handle(self.stamp(), Input::Ble(event));
         let d = self.drain();
         let after = self.dev.counters();
-        assert!(self.dev.settings().hosts.len() <= 4, "more than four host bonds");
+        assert!(
+            self.dev.settings().hosts.len() <= 4,
+            "more than four host bonds"
+        );
         let peripheral = self.dev.role() == roverhat_firmware::Role::Peripheral;
         if matches!(event, BleEvent::MailboxWrite(_) | BleEvent::CommandWrite(_))
             && peripheral
@@ -614,7 +646,11 @@ impl Harness {
             assert_eq!(after.ble_refused, before.ble_refused + 1);
         }
         if matches!(event, BleEvent::BondStored(_)) && peripheral && !window {
-            assert_eq!(self.dev.settings().hosts, hosts, "a bond outside the window (D25)");
+            assert_eq!(
+                self.dev.settings().hosts,
+                hosts,
+                "a bond outside the window (D25)"
+            );
         }
         assert!(d.uart.is_empty(), "a UART response to a BLE event");
         match event {
@@ -690,6 +726,7 @@ impl Harness {
                 } else {
                     ButtonState::Released
                 };
+                self.access_before = self.dev.host_access();
                 self.dev.handle(self.stamp(), Input::Sw1(level));
                 let d = self.drain();
                 assert!(d.uart.is_empty() && d.ble_responses.is_empty() && !d.reset);
@@ -707,6 +744,7 @@ impl Harness {
             }
             Op::Reset => {
                 self.timeouts();
+                self.access_before = self.dev.host_access();
                 self.dev.reset(self.stamp());
                 let d = self.drain();
                 assert!(d.reset);
@@ -936,6 +974,25 @@ pub fn seeds() -> Vec<(&'static str, Script)> {
                 UartFrame(0x0042, vec![]),
                 ms(600),
                 UartFrame(0x0016, vec![]),
+            ]),
+        ),
+        (
+            // Telemetry to a bonded host, then a CSA gain change: one late
+            // step fires telemetry notifications and the reset that ends
+            // the link; the notifications went out before the reset.
+            "telemetry_then_reset_in_one_catch_up",
+            Script(vec![
+                Sw1(true),
+                Reset,
+                Sw1(false),
+                Connected,
+                BondStored(Bond::new([0x11, 0x22, 0x33, 0x44, 0x55, 0xC6], [0x3C; 16])),
+                HostEncrypted(0),
+                MailboxWrite(vec![1]),
+                CommandWrite(vec![0x19, 0x00]),
+                ms(900),
+                UartFrame(0x0018, vec![2, 0]),
+                Advance(15_000_000),
             ]),
         ),
         (

@@ -68,6 +68,8 @@ pub fn run(args: &Args) -> Result<()> {
                 || l.starts_with("stat::peak_rss_mb")
                 || l.contains("ERROR")
                 || l.contains("SUMMARY")
+                || l.contains("panicked at")
+                || l.starts_with("assertion")
         }) {
             println!("{line}");
         }
