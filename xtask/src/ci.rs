@@ -12,6 +12,10 @@ use std::time::Instant;
 pub const FEATURES: &str =
     "roverhat/ble,roverhat-tui/gamepad,roverhat-cli/ble,roverhat-cli/gamepad,roverhat-cli/tls";
 
+/// libFuzzer's seed for CI's short runs (any fixed value: what matters is
+/// that a failing run can be repeated with `cargo xtask fuzz --seed`).
+pub const FUZZ_SEED: u64 = 1215;
+
 /// Options of `cargo xtask ci`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -104,6 +108,8 @@ pub fn run(args: &Args) -> Result<()> {
     step("fuzz (short runs)");
     fuzz::run(&fuzz::Args {
         seconds: args.fuzz_seconds,
+        // Repeatable in CI; exploration with fresh seeds is `cargo xtask fuzz`.
+        seed: FUZZ_SEED,
         skip: false,
         targets: vec![],
     })?;

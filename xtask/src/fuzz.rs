@@ -16,6 +16,12 @@ pub struct Args {
     /// be had.
     #[arg(long)]
     pub skip: bool,
+    /// libFuzzer's random seed. A fixed seed makes a run repeatable: the
+    /// first N executions are the same on every machine, so a crash CI
+    /// finds is found again here with the same seed (`-seed=0`, libFuzzer's
+    /// default, draws one from the clock).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     /// Targets to run (default: every target).
     pub targets: Vec<String>,
 }
@@ -54,6 +60,7 @@ pub fn run(args: &Args) -> Result<()> {
             .args([
                 "--",
                 &format!("-max_total_time={}", args.seconds),
+                &format!("-seed={}", args.seed),
                 "-print_final_stats=1",
             ])
             .output()
