@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use crate::reading::{Reading, Source};
+#[cfg(feature = "sim")]
 use crate::sim::TwinView;
 use crate::stats::LinkStats;
 
@@ -439,12 +440,14 @@ pub struct TwinMessage {
     pub controller_connected: bool,
 }
 
+#[cfg(feature = "sim")]
 fn lower(d: &impl std::fmt::Debug) -> String {
     format!("{d:?}").to_ascii_lowercase()
 }
 
 impl TwinMessage {
     /// The message for `view`.
+    #[cfg(feature = "sim")]
     #[must_use]
     pub fn new(view: &TwinView) -> TwinMessage {
         TwinMessage {

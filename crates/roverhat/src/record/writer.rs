@@ -12,13 +12,15 @@ use serde::Serialize;
 use crate::client::Rover;
 use crate::observe::{AnswerEvent, CommandEvent, Observer};
 use crate::reading::Reading;
+#[cfg(feature = "sim")]
 use crate::sim::{SimHandle, TwinView};
 use crate::stats::LinkStats;
 
 use super::schema::{
-    self, CommandMessage, FrameTransform, LinkMessage, PoseInFrame, ResponseMessage,
-    TelemetryMessage, Time, TwinMessage, ARENA_FRAME, CHANNELS, ROVER_FRAME,
+    self, CommandMessage, LinkMessage, ResponseMessage, TelemetryMessage, CHANNELS,
 };
+#[cfg(feature = "sim")]
+use super::schema::{FrameTransform, PoseInFrame, Time, TwinMessage, ARENA_FRAME, ROVER_FRAME};
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -77,6 +79,7 @@ struct Inner {
     last_flush: Instant,
     link_every: Duration,
     last_link: Option<Instant>,
+    #[cfg(feature = "sim")]
     twin: Option<SimHandle>,
     error: Option<RecordError>,
 }
@@ -169,6 +172,7 @@ impl Inner {
         }
     }
 
+    #[cfg(feature = "sim")]
     fn twin_view(&mut self, view: &TwinView, log_ns: u64) {
         let twin = TwinMessage::new(view);
         let pose = twin.pose();
@@ -297,6 +301,7 @@ impl Recorder {
                 last_flush: Instant::now(),
                 link_every: Duration::from_secs(1),
                 last_link: None,
+                #[cfg(feature = "sim")]
                 twin: None,
                 error: None,
             })),
@@ -314,6 +319,7 @@ impl Recorder {
 
     /// The same recorder, also writing the ground truth of `twin`
     /// (`/roverhat/pose`, `/tf`, `/roverhat/twin`) with every reading.
+    #[cfg(feature = "sim")]
     #[must_use]
     pub fn track_twin(self, twin: SimHandle) -> Recorder {
         self.lock().twin = Some(twin);
@@ -338,19 +344,26 @@ impl Recorder {
     /// Writes one reading (the observer does this for the client's own).
     pub fn record_reading(&self, reading: &Reading) {
         let mut s = self.lock();
-        let view = s.twin.as_ref().map(SimHandle::view);
         let log_ns = ns(reading.time);
+        #[cfg(feature = "sim")]
+        let view = s.twin.as_ref().map(SimHandle::view);
+        #[cfg(feature = "sim")]
+        let twin_t_us = view.as_ref().map(|v| v.t_us);
+        #[cfg(not(feature = "sim"))]
+        let twin_t_us = None;
         s.write(
             schema::TELEMETRY,
             log_ns,
-            &TelemetryMessage::new(reading, view.as_ref().map(|v| v.t_us)),
+            &TelemetryMessage::new(reading, twin_t_us),
         );
+        #[cfg(feature = "sim")]
         if let Some(v) = view {
             s.twin_view(&v, log_ns);
         }
     }
 
     /// Writes the twin's state `view` as received now.
+    #[cfg(feature = "sim")]
     pub fn record_twin(&self, view: &TwinView) {
         self.lock().twin_view(view, ns(SystemTime::now()));
     }
