@@ -7,8 +7,10 @@
 //! Formats (`--format`):
 //!
 //! - `table` (the default): a header and one row a reading, with units in
-//!   the header. On a terminal the row is rewritten in place; otherwise
-//!   every reading is a line of its own.
+//!   the header. On a terminal the row is rewritten in place and fitted to
+//!   the terminal's width ([`layout`]: a compact table under 109 columns,
+//!   76 columns wide, for the 80-column Raspberry Pi console); otherwise
+//!   every reading is a line of its own in the wide table.
 //! - `json`: JSON Lines, one object a reading (`seq`, `t_s`, `sensors`
 //!   with raw and converted values). `--json` picks this format too.
 //! - `csv`: a header line, then one row a reading, the same columns as the
@@ -31,6 +33,8 @@ use serde_json::Value;
 use crate::link::LinkArgs;
 use crate::output::{f32_value, sensor_json};
 use crate::{interrupt, Console, Exit, Failure};
+
+pub mod layout;
 
 /// How `watch` prints readings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -217,9 +221,11 @@ fn stream(
     let start = Instant::now();
     let end = args.duration.map(|d| start + d);
     let tty = con.is_tty();
+    let width = || if tty { layout::terminal_width() } else { None };
+    let mut table = layout::Table::for_width(width());
     let header = match format {
-        Format::Table => Some(TABLE_HEADER),
-        Format::Csv => Some(CSV_HEADER),
+        Format::Table => Some(table.header()),
+        Format::Csv => Some(CSV_HEADER.to_owned()),
         Format::Json => None,
     };
     if let Some(h) = header {
@@ -248,8 +254,18 @@ fn stream(
         let line = match format {
             Format::Json => format!("{}\n", json_row(seq, t, &reading)),
             Format::Csv => format!("{}\n", csv_row(seq, t, &reading)),
-            Format::Table if tty => format!("\r\x1b[K{}", table_row(seq, t, &reading)),
-            Format::Table => format!("{}\n", table_row(seq, t, &reading)),
+            Format::Table if tty => {
+                // A resized terminal gets the table that fits it now.
+                let fits = layout::Table::for_width(width());
+                let mut line = String::new();
+                if fits != table {
+                    table = fits;
+                    line = format!("\n{}\n", table.header());
+                }
+                line.push_str(&format!("\r\x1b[K{}", table.row(seq, t, &reading)));
+                line
+            }
+            Format::Table => format!("{}\n", table.row(seq, t, &reading)),
         };
         if !con.print(&line) {
             // The reader went away (EPIPE): that is how `| head` says enough.

@@ -19,6 +19,7 @@ mod device;
 mod drive;
 mod fleet;
 mod network;
+mod pty;
 mod qemu;
 mod record;
 mod serve;

@@ -1,0 +1,193 @@
+//! `rover watch` and `rover shell` on a real terminal: each run gets a
+//! pseudo-terminal of a given size as its stdin, stdout and stderr, and
+//! the test reads what the terminal would show and types into it.
+//!
+//! Every wait is bounded and every child is killed when a test fails.
+
+use std::fs::File;
+use std::io::{Read, Write};
+use std::process::{Child, Command as Process, Stdio};
+use std::sync::{Arc, Mutex};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use nix::pty::{openpty, Winsize};
+
+/// A `rover` run on a pseudo-terminal; killed when dropped.
+pub struct OnPty {
+    child: Child,
+    master: File,
+    screen: Arc<Mutex<Vec<u8>>>,
+}
+
+impl Drop for OnPty {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl OnPty {
+    /// Starts `rover ARGS` on a `cols` x `rows` terminal, in `dir`, with
+    /// `HOME` there too (so nothing of the user's is read or written).
+    pub fn start(args: &[&str], cols: u16, rows: u16, dir: &std::path::Path) -> OnPty {
+        let size = Winsize {
+            ws_row: rows,
+            ws_col: cols,
+            ws_xpixel: 0,
+            ws_ypixel: 0,
+        };
+        let pty = openpty(Some(&size), None).unwrap();
+        let slave = File::from(pty.slave);
+        let child = Process::new(assert_cmd::cargo::cargo_bin("rover"))
+            .args(args)
+            .current_dir(dir)
+            .env("HOME", dir)
+            .env("TERM", "xterm")
+            .env_remove("XDG_STATE_HOME")
+            .stdin(Stdio::from(slave.try_clone().unwrap()))
+            .stdout(Stdio::from(slave.try_clone().unwrap()))
+            .stderr(Stdio::from(slave))
+            .spawn()
+            .unwrap();
+        let master = File::from(pty.master);
+        let mut reader = master.try_clone().unwrap();
+        let screen = Arc::new(Mutex::new(Vec::new()));
+        let sink = Arc::clone(&screen);
+        thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            // EIO once the child has gone and the slave is closed.
+            while let Ok(n) = reader.read(&mut buf) {
+                if n == 0 {
+                    break;
+                }
+                sink.lock().unwrap().extend_from_slice(&buf[..n]);
+            }
+        });
+        OnPty {
+            child,
+            master,
+            screen,
+        }
+    }
+
+    /// Everything the terminal received so far, as text.
+    pub fn output(&self) -> String {
+        String::from_utf8_lossy(&self.screen.lock().unwrap()).into_owned()
+    }
+
+    /// Waits at most `limit` until the output has `count` matches of
+    /// `needle`; panics with the output when it does not.
+    pub fn wait_for_count(&self, needle: &str, count: usize, limit: Duration) -> String {
+        let t0 = Instant::now();
+        loop {
+            let out = self.output();
+            if out.matches(needle).count() >= count {
+                return out;
+            }
+            assert!(
+                t0.elapsed() < limit,
+                "no {count}x {needle:?} within {limit:?}; the terminal shows:\n{out}"
+            );
+            thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// As [`OnPty::wait_for_count`] for one match.
+    pub fn wait_for(&self, needle: &str, limit: Duration) -> String {
+        self.wait_for_count(needle, 1, limit)
+    }
+
+    /// Types `bytes` at the terminal.
+    pub fn type_bytes(&mut self, bytes: &[u8]) {
+        self.master.write_all(bytes).unwrap();
+        self.master.flush().unwrap();
+    }
+
+    /// Waits at most `limit` for the exit status.
+    pub fn wait_exit(&mut self, limit: Duration) -> Option<std::process::ExitStatus> {
+        let t0 = Instant::now();
+        while t0.elapsed() < limit {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return Some(s);
+            }
+            thread::sleep(Duration::from_millis(10));
+        }
+        None
+    }
+}
+
+/// The text a terminal shows on each row, roughly: escape sequences
+/// removed, split at line feeds and carriage returns (a row rewritten in
+/// place after `\r` is a new piece).
+pub fn pieces(out: &str) -> Vec<String> {
+    let mut plain = String::new();
+    let mut chars = out.chars().peekable();
+    while let Some(c) = chars.next() {
+        if c == '\x1b' {
+            // CSI: ESC [ params final-byte; other escapes: one more char.
+            if chars.peek() == Some(&'[') {
+                chars.next();
+                for d in chars.by_ref() {
+                    if ('@'..='~').contains(&d) {
+                        break;
+                    }
+                }
+            } else {
+                chars.next();
+            }
+            continue;
+        }
+        plain.push(c);
+    }
+    plain
+        .split(['\n', '\r'])
+        .map(str::to_owned)
+        .filter(|l| !l.is_empty())
+        .collect()
+}
+
+#[test]
+fn watch_fits_an_80_column_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut run = OnPty::start(
+        &["--sim", "watch", "--count", "5", "--rate", "50"],
+        80,
+        24,
+        dir.path(),
+    );
+    let status = run.wait_exit(Duration::from_secs(20)).expect("watch ended");
+    let out = run.wait_for("5 readings", Duration::from_secs(5));
+    assert!(status.success(), "{out}");
+    let pieces = pieces(&out);
+    for p in &pieces {
+        assert!(
+            p.chars().count() < 80,
+            "{} columns: {p:?}",
+            p.chars().count()
+        );
+    }
+    // The compact table: every field, names over units.
+    assert!(
+        pieces.iter().any(|p| p.contains("tof") && p.contains("I4")),
+        "{out}"
+    );
+    assert!(pieces.iter().any(|p| p.contains("(dps)")), "{out}");
+    // A reading at rest: about 1 g on Z, in whole milli-g.
+    assert!(
+        pieces.iter().any(|p| p
+            .split_whitespace()
+            .nth(3)
+            .is_some_and(|az| az.starts_with("9") || az.starts_with("10"))),
+        "{out}"
+    );
+}
+
+#[test]
+fn watch_keeps_the_wide_table_on_a_wide_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut run = OnPty::start(&["--sim", "watch", "--count", "2"], 140, 24, dir.path());
+    run.wait_exit(Duration::from_secs(20)).expect("watch ended");
+    let out = run.wait_for("2 readings", Duration::from_secs(5));
+    assert!(out.contains(roverhat_cli::watch::TABLE_HEADER), "{out}");
+}
