@@ -55,6 +55,10 @@ pub struct App {
     pub(crate) teleop: Option<Teleop>,
     pub(crate) now: Duration,
     pub(crate) quit: bool,
+    /// The twin's arena and pose, when the board is a simulated one.
+    pub(crate) arena: Option<crate::arena::ArenaView>,
+    /// Set while the link is down and the caller reconnects.
+    pub(crate) reconnecting: Option<crate::outage::Reconnecting>,
 }
 
 impl App {
@@ -148,7 +152,7 @@ impl App {
     /// rate then) or after quitting.
     #[must_use]
     pub fn next_wakeup(&self) -> Option<Duration> {
-        if self.quit {
+        if self.quit || self.reconnecting.is_some() {
             return None;
         }
         self.teleop.as_ref().and_then(Teleop::next_wakeup)
@@ -172,6 +176,9 @@ impl App {
             return Vec::new();
         }
         self.now = self.now.max(now);
+        if self.reconnecting.is_some() {
+            return self.handle_while_down(event);
+        }
         let mut out = Vec::new();
         match event {
             Event::Key(key) => self.on_key(now, &key, &mut out),

@@ -16,6 +16,9 @@
 //! - [`app`]: the [`App`], which turns events into actions and renders as a
 //!   ratatui widget (`impl Widget for &App`), in a full dashboard or a
 //!   compact teleop view.
+//! - [`arena`]: the twin's arena, pose and track (a simulated board).
+//! - [`outage`]: what the app does while the link is down and the caller
+//!   reconnects (the dead-man rules hold; nothing drives on the return).
 //! - [`terminal`]: raw mode and alternate screen with guaranteed restore
 //!   ([`TerminalGuard`], [`terminal::install_panic_hook`]) and the crossterm
 //!   event conversion.
@@ -62,10 +65,12 @@
 //! of what the vendor's guide leaves open.
 
 pub mod app;
+pub mod arena;
 pub mod event;
 #[cfg(feature = "gamepad")]
 pub mod gamepad;
 pub mod model;
+pub mod outage;
 pub mod teleop;
 pub mod terminal;
 mod ui;

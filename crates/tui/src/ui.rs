@@ -118,7 +118,17 @@ fn render_dashboard(app: &App, area: Rect, buf: &mut Buffer) {
     ])
     .areas(area);
     render_header(app, "dashboard", header, buf);
-    render_charts(app, charts, buf);
+    match app.arena() {
+        // Over the twin: the arena beside the charts, when there is room.
+        Some(view) if charts.width >= 70 && charts.height >= 8 => {
+            let side = (charts.width / 3).max(30);
+            let [left, right] =
+                Layout::horizontal([Constraint::Min(0), Constraint::Length(side)]).areas(charts);
+            render_charts(app, left, buf);
+            crate::arena::render_arena(view, right, buf);
+        }
+        _ => render_charts(app, charts, buf),
+    }
     render_panels(app, panels, buf, Panels::All);
     Paragraph::new(help).render(footer, buf);
 }
@@ -153,6 +163,15 @@ fn render_header(app: &App, what: &str, area: Rect, buf: &mut Buffer) {
         Span::raw(format!(" roverhat {what} ")).bold().reversed(),
         Span::raw(" "),
     ];
+    if let Some(r) = app.reconnecting() {
+        spans.push(Span::raw(" LINK DOWN ").bold().reversed().red());
+        spans.push(Span::raw(format!(
+            " reconnecting (attempt {}, next in {:.1} s): {} · nothing is driven · ",
+            r.attempts + 1,
+            r.next_attempt_in.as_secs_f64(),
+            r.error
+        )).red());
+    }
     if !dev.transport.is_empty() {
         spans.push(Span::raw(dev.transport.clone()));
         spans.push(Span::raw(" · ").dim());
