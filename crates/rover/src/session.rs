@@ -26,6 +26,15 @@
 //! wherever it likes. That is what lets the tests run it against the
 //! SDK's fake board or the twin with synthetic events.
 //!
+//! # Reconnecting
+//!
+//! With [`Session::with_reconnect`] a link that drops does not end the
+//! session: it opens the link again with backoff ([`reconnect`]), and
+//! meanwhile the app drives nothing and says so ([`roverhat_tui::outage`]).
+//! Once the link is back, Kill All Motors goes first when driving is on,
+//! telemetry is put as the session wants it, and the rover moves again on
+//! the operator's next key only.
+//!
 //! # Leaving
 //!
 //! [`Session::finish`] sends Kill All Motors (unless the last command that
@@ -69,6 +78,8 @@ use roverhat_tui::{LinkHealth, Teleop, TeleopConfig};
 
 use crate::keys::Input;
 use crate::{interrupt, Failure};
+
+pub mod reconnect;
 
 /// Over BLE with telemetry on, the longest a turn waits for input before
 /// it looks for notifications again, so a reading reaches the charts
@@ -324,6 +335,14 @@ pub struct Session {
     finished: bool,
     #[cfg(feature = "gamepad")]
     gamepad: Option<roverhat_tui::gamepad::Gamepad>,
+    /// Gains given by the caller (`--csa-gains`); the twin's own win.
+    gains_given: Option<[CsaGain; 4]>,
+    /// The arena of the twin, if the link is one.
+    arena: Option<roverhat_tui::arena::ArenaSize>,
+    /// How to open the link again, if the session reconnects.
+    reopen: Option<reconnect::Reopen>,
+    /// Set while the link is down.
+    down: Option<reconnect::Down>,
 }
 
 impl std::fmt::Debug for Session {
@@ -344,6 +363,7 @@ impl Session {
     pub fn new(rover: Rover, twin: Option<SimHandle>, app: App, config: SessionConfig) -> Session {
         let c = rover.config();
         let commanded = Commanded::with_reset_delays(c.settings_reset_delay, c.system_reset_delay);
+        let arena = twin.as_ref().map(reconnect::arena_of);
         Session {
             rover,
             twin,
@@ -364,6 +384,10 @@ impl Session {
             finished: false,
             #[cfg(feature = "gamepad")]
             gamepad: None,
+            gains_given: None,
+            arena,
+            reopen: None,
+            down: None,
         }
     }
 
@@ -463,6 +487,7 @@ impl Session {
         if interrupt::requested() {
             return Ok(Flow::End(Ended::Signal));
         }
+        self.reconnect_if_due();
         self.poll_if_due()?;
         self.take_notified()?;
         self.refresh_view();
@@ -483,8 +508,11 @@ impl Session {
         if self.polling() {
             due = due.min(self.next_poll);
         }
-        if self.telemetry_on && self.rover.link_kind() == LinkKind::Ble {
+        if self.telemetry_on && self.rover.link_kind() == LinkKind::Ble && self.down.is_none() {
             due = due.min(now + BLE_TELEMETRY_CHECK);
+        }
+        if let Some(d) = &self.down {
+            due = due.min(d.next_try);
         }
         #[allow(unused_mut)]
         let mut wait = due.saturating_sub(now);
@@ -544,6 +572,10 @@ impl Session {
         }
         let kill = self.app.shutdown();
         self.finished = true;
+        if let Some(down) = self.down.take() {
+            // Nothing can reach the board: say why, send nothing.
+            return Err(Failure::Sdk(down.error));
+        }
         let mut first_error = None;
         if !self.stopped {
             if let Err(e) = self.send_now(kill) {
@@ -567,6 +599,7 @@ impl Session {
 
     fn polling(&self) -> bool {
         self.config.poll.is_some()
+            && self.down.is_none()
             && self.telemetry_on
             && self.rover.link_kind() == LinkKind::Stream
     }
@@ -582,7 +615,7 @@ impl Session {
     /// Over BLE: hands the app every telemetry reading that has arrived,
     /// at the time it arrived. Only errors that end the link are returned.
     fn take_notified(&mut self) -> Result<(), Failure> {
-        if self.rover.link_kind() != LinkKind::Ble {
+        if self.rover.link_kind() != LinkKind::Ble || self.down.is_some() {
             return Ok(());
         }
         for _ in 0..BLE_READINGS_PER_TURN {
@@ -592,7 +625,7 @@ impl Session {
                     self.take_reading(at, &r);
                 }
                 Ok(None) => break,
-                Err(e) if is_fatal(&e) => return Err(Failure::Sdk(e)),
+                Err(e) if is_fatal(&e) => return self.lost(e),
                 Err(e) => {
                     self.last_error = Some(e.to_string());
                     break;
@@ -605,9 +638,13 @@ impl Session {
     /// Sends `cmd`, recording it; only errors that end the link are
     /// returned.
     fn send(&mut self, cmd: Command) -> Result<(), Failure> {
+        if self.down.is_some() {
+            self.not_sent(cmd);
+            return Ok(());
+        }
         match self.send_now(cmd) {
             Ok(()) => Ok(()),
-            Err(e) if is_fatal(&e) => Err(Failure::Sdk(e)),
+            Err(e) if is_fatal(&e) => self.lost(e),
             Err(_) => Ok(()),
         }
     }
@@ -681,6 +718,11 @@ impl Session {
             info.role = Some(view.role);
             info.leds = Some(view.leds.0.map(rgb));
             self.gains = view.settings.gains;
+            if let Some(size) = self.arena {
+                self.app.set_twin_pose(size, reconnect::pose_of(&view.pose));
+            }
+        } else if let Some(g) = self.gains_given {
+            self.gains = g;
         }
         self.app.set_device_info(info);
     }

@@ -3,14 +3,22 @@
 //!
 //! The dashboard shows acceleration (g), angular rate (dps), the TOF
 //! distance (mm), the four motor currents (A, with the full scale of the
-//! CSA gain marked, D16), the throttle last commanded to each motor, the
+//! CSA gain marked, D16: the board cannot be asked its gains, so give
+//! them with `--csa-gains` after changing them; over `--sim` the twin's
+//! own are used), the throttle last commanded to each motor, the
 //! link's commands per second, round-trip p50/p99, timeouts, CRC drops and
-//! resets seen, and, over the in-process twin (`--sim`), the BLE role and
-//! the LED colours. It turns telemetry on (D13: off at boot) and off again
+//! resets seen, and, over the in-process twin (`--sim`), the BLE role,
+//! the LED colours and the arena seen from above with the rover's pose
+//! (x, y, heading) and the track it drove. It turns telemetry on (D13: off at boot) and off again
 //! on exit when it was off. Over UART it polls with NOP at `--rate`; over
 //! BLE (`--ble`) the board notifies on its own about once a second (D15),
 //! and each reading goes on the charts as it arrives, drive commands or
 //! not, without holding up the keys or the redraws.
+//!
+//! When the link drops, the dashboard opens it again with backoff and
+//! drives nothing meanwhile (the header says "LINK DOWN, reconnecting");
+//! see [`crate::session::reconnect`]. On leaving it says whether Kill All
+//! Motors reached the board.
 //!
 //! Keys: `q`/`Esc` quit, `Space` kill, `t` telemetry on/off, `e` enable
 //! driving; with driving on, the teleop keys of `rover teleop`.
@@ -72,6 +80,11 @@ pub struct DashboardArgs {
     #[arg(long)]
     pub keys_from_stdin: bool,
 
+    /// The board's current-sense gains, motors 1..4 (as `csa-gains` takes them), for the
+    /// full scale of the current chart [default: code 3 each, ±0.825 A, D16]
+    #[arg(long, value_name = "G", num_args = 4, allow_negative_numbers = true)]
+    pub csa_gains: Option<Vec<String>>,
+
     /// Play a recorded run (MCAP) instead of a live link: Space pause, ./, step, Left/Right seek
     #[arg(long, value_name = "FILE.mcap")]
     pub replay: Option<std::path::PathBuf>,
@@ -88,6 +101,10 @@ pub fn run(args: &DashboardArgs, link: &LinkArgs, json: bool, con: &mut Console<
     }
     let teleop_config = match args.driving.config() {
         Ok(c) => c,
+        Err(f) => return con.fail(&f),
+    };
+    let gains = match args.csa_gains.as_deref().map(parse_gains).transpose() {
+        Ok(g) => g,
         Err(f) => return con.fail(&f),
     };
     let frames = if args.once { Some(1) } else { args.frames };
@@ -119,7 +136,12 @@ pub fn run(args: &DashboardArgs, link: &LinkArgs, json: bool, con: &mut Console<
         drive_on_key: Some(teleop_config),
         ..SessionConfig::dashboard()
     };
-    let mut session = Session::new(rover, twin, app, config);
+    let reopen_link = link.clone();
+    let mut session = Session::new(rover, twin, app, config)
+        .with_reconnect(move || reopen_link.open_watched());
+    if let Some(g) = gains {
+        session = session.with_gains(g);
+    }
     #[allow(unused_mut)]
     let mut notes: Vec<String> = Vec::new();
     #[cfg(feature = "gamepad")]
@@ -152,7 +174,7 @@ pub fn run(args: &DashboardArgs, link: &LinkArgs, json: bool, con: &mut Console<
     for n in notes {
         con.note(&format!("note: {n}\n"));
     }
-    summary(&session, &ended, con);
+    summary(&session, &ended, &finish, con);
     match (ended, finish) {
         (Err(f), _) | (Ok(_), Err(f)) => con.fail(&f),
         (Ok(_), Ok(())) => Exit::Success,
@@ -205,7 +227,25 @@ fn print_frames(
     Ok(Ended::Quit)
 }
 
-fn summary(session: &Session, ended: &Result<Ended, Failure>, con: &mut Console<'_>) {
+/// Parses `--csa-gains G1 G2 G3 G4` with the vocabulary's rules.
+fn parse_gains(words: &[String]) -> Result<[roverhat::CsaGain; 4], Failure> {
+    let mut all = vec![String::from("csa-gains")];
+    all.extend(words.iter().cloned());
+    match crate::vocab::parse(&all) {
+        Ok(crate::vocab::Request::Command(roverhat::Command::SetCsaGains(g))) => Ok(g),
+        Ok(_) => Err(Failure::Usage(String::from("--csa-gains takes four gains"))),
+        Err(e) => Err(Failure::Usage(format!("--csa-gains: {e}"))),
+    }
+}
+
+/// The last line: why the dashboard ended, and what became of the motors
+/// and telemetry, as far as the board confirmed it.
+fn summary(
+    session: &Session,
+    ended: &Result<Ended, Failure>,
+    finish: &Result<(), Failure>,
+    con: &mut Console<'_>,
+) {
     let (sent, failed) = session.counts();
     let why = match ended {
         Ok(Ended::Quit) => "quit",
@@ -214,10 +254,11 @@ fn summary(session: &Session, ended: &Result<Ended, Failure>, con: &mut Console<
         Err(_) => "the link failed",
     };
     let mut text = format!(
-        "dashboard: {why}; {sent} commands sent ({failed} failed) on {}; motors stopped",
-        session.rover().link_name()
+        "dashboard: {why}; {sent} commands sent ({failed} failed) on {}; {}",
+        session.rover().link_name(),
+        stop_text(session.motors_stopped(), finish.as_ref().err())
     );
-    if session.telemetry_was_off() == Some(true) {
+    if session.telemetry_was_off() == Some(true) && finish.is_ok() {
         text.push_str("; telemetry off again");
     }
     text.push('\n');
@@ -225,4 +266,20 @@ fn summary(session: &Session, ended: &Result<Ended, Failure>, con: &mut Console<
         text.push_str(&format!("last error: {e}\n"));
     }
     con.note(&text);
+}
+
+/// What leaving did to the motors: stopped only when the board took Kill
+/// All Motors.
+#[must_use]
+pub fn stop_text(stopped: bool, error: Option<&Failure>) -> String {
+    match (stopped, error) {
+        (true, _) => String::from("motors stopped"),
+        (false, Some(e)) => format!(
+            "Kill All Motors could not be sent ({}): drive commands from the dashboard and \
+             teleop time out on the board by themselves, but a throttle set without a timeout \
+             keeps running: run `rover kill` once the link is back",
+            e.to_string().lines().next().unwrap_or("link error")
+        ),
+        (false, None) => String::from("Kill All Motors was not confirmed by the board"),
+    }
 }

@@ -7,7 +7,13 @@
 //! its link stops the rover by itself within the timeout (D8, D21).
 //! `Space` stops at once (Kill All Motors). Leaving in any way (`q`,
 //! `Esc`, Ctrl-C, SIGTERM, SIGHUP, a lost terminal, a panic, the end of
-//! a key script) sends Kill All Motors first while the link is there.
+//! a key script) sends Kill All Motors first while the link is there,
+//! and the last line says whether the board took it.
+//!
+//! When the link drops, teleop opens it again with backoff and drives
+//! nothing meanwhile: held keys are forgotten, and the rover moves again
+//! only on a key pressed after the link is back (see
+//! [`crate::session::reconnect`]).
 //!
 //! | key | tank (the default) | arcade |
 //! |---|---|---|
@@ -119,7 +125,9 @@ pub fn run(args: &TeleopArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
         .with_view(View::Teleop)
         .with_teleop(Teleop::new(config).unwrap_or_default());
     #[allow(unused_mut)]
-    let mut session = Session::new(rover, twin, app, SessionConfig::teleop());
+    let reopen_link = link.clone();
+    let mut session = Session::new(rover, twin, app, SessionConfig::teleop())
+        .with_reconnect(move || reopen_link.open_watched());
     #[allow(unused_mut)]
     let mut notes: Vec<String> = Vec::new();
     #[cfg(feature = "gamepad")]
@@ -163,10 +171,10 @@ pub fn run(args: &TeleopArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
         Ok(Ended::InputLost) => "the terminal went away",
         Err(_) => "the link failed",
     };
-    let stopped = if finish.is_ok() {
-        "motors stopped (Kill All Motors)"
+    let stopped = if session.motors_stopped() {
+        String::from("motors stopped (Kill All Motors)")
     } else {
-        "Kill All Motors failed: the motor timeouts stop the rover"
+        crate::dashboard::stop_text(false, finish.as_ref().err())
     };
     let line = if json {
         format!(
@@ -177,7 +185,7 @@ pub fn run(args: &TeleopArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
                 commands_sent: sent,
                 failed,
                 link: session.rover().link_name(),
-                stopped: finish.is_ok(),
+                stopped: session.motors_stopped(),
             })
         )
     } else {

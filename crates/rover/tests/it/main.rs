@@ -21,6 +21,7 @@ mod fleet;
 mod network;
 mod pty;
 mod qemu;
+mod reconnect;
 mod record;
 mod serve;
 mod session;
