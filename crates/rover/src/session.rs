@@ -343,6 +343,9 @@ pub struct Session {
     reopen: Option<reconnect::Reopen>,
     /// Set while the link is down.
     down: Option<reconnect::Down>,
+    /// The last command that reached the board and acts on the motors
+    /// was Kill All Motors.
+    killed: bool,
 }
 
 impl std::fmt::Debug for Session {
@@ -388,6 +391,7 @@ impl Session {
             arena,
             reopen: None,
             down: None,
+            killed: false,
         }
     }
 
@@ -662,6 +666,14 @@ impl Session {
             Ok(reply) => {
                 self.commanded.apply(now, &cmd);
                 self.stopped = matches!(cmd, Command::KillAll);
+                if self.stopped {
+                    self.killed = true;
+                } else if effect::motor_effect(&cmd)
+                    .iter()
+                    .any(|e| e.throttle().is_some())
+                {
+                    self.killed = false;
+                }
                 if let Command::ControlTelemetry(s) = cmd {
                     self.telemetry_on = s.is_on();
                 }

@@ -88,9 +88,10 @@ impl ArenaView {
 
     fn push(&mut self, pose: TwinPose) {
         self.pose = pose;
-        let moved = self.track.back().is_none_or(|(x, y)| {
-            (pose.x_m - x).hypot(pose.y_m - y) >= TRACK_STEP_M
-        });
+        let moved = self
+            .track
+            .back()
+            .is_none_or(|(x, y)| (pose.x_m - x).hypot(pose.y_m - y) >= TRACK_STEP_M);
         if moved {
             self.track.push_back((pose.x_m, pose.y_m));
             while self.track.len() > MAX_TRACK {
@@ -105,9 +106,15 @@ impl App {
     /// arena panel from the first call on. A changed size starts a new
     /// track.
     pub fn set_twin_pose(&mut self, size: ArenaSize, pose: TwinPose) {
-        let finite = [pose.x_m, pose.y_m, pose.heading_deg, size.width_m, size.height_m]
-            .iter()
-            .all(|v| v.is_finite());
+        let finite = [
+            pose.x_m,
+            pose.y_m,
+            pose.heading_deg,
+            size.width_m,
+            size.height_m,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
         if !finite || size.width_m <= 0.0 || size.height_m <= 0.0 {
             return;
         }
@@ -135,9 +142,12 @@ impl App {
 /// The pose as text: `x 1.50 m  y 1.00 m  heading 90°`.
 #[must_use]
 pub fn pose_text(pose: &TwinPose) -> String {
+    // Adding zero turns a -0 into 0 ("heading 0°", never "-0°").
     format!(
         "x {:.2} m  y {:.2} m  heading {:.0}°",
-        pose.x_m, pose.y_m, pose.heading_deg
+        pose.x_m + 0.0,
+        pose.y_m + 0.0,
+        pose.heading_deg.round() + 0.0
     )
 }
 
@@ -264,6 +274,18 @@ mod tests {
     }
 
     #[test]
+    fn pose_text_has_no_negative_zero() {
+        assert_eq!(
+            pose_text(&pose(1.5, 1.0, -0.2)),
+            "x 1.50 m  y 1.00 m  heading 0°"
+        );
+        assert_eq!(
+            pose_text(&pose(0.0, 2.0, -90.0)),
+            "x 0.00 m  y 2.00 m  heading -90°"
+        );
+    }
+
+    #[test]
     fn aspect_is_kept() {
         let r = keep_aspect(Rect::new(0, 0, 60, 10), 1.5);
         assert_eq!((r.width, r.height), (30, 10));
@@ -295,9 +317,17 @@ mod tests {
         let mut buf = Buffer::empty(area);
         render_arena(&view, area, &mut buf);
         let text: Vec<String> = (0..area.height)
-            .map(|y| (0..area.width).map(|x| buf[(x, y)].symbol().to_owned()).collect())
+            .map(|y| {
+                (0..area.width)
+                    .map(|x| buf[(x, y)].symbol().to_owned())
+                    .collect()
+            })
             .collect();
-        assert!(text[0].contains("twin x 1.00 m  y 0.51 m  heading 270°"), "{}", text[0]);
+        assert!(
+            text[0].contains("twin x 1.00 m  y 0.51 m  heading 270°"),
+            "{}",
+            text[0]
+        );
         // Inner canvas 60 x 20: 3 m over 60 columns, 2 m over 20 rows.
         // Whether any cell next to the point (in metres) has dots.
         let dots_near = |x_m: f64, y_m: f64| {

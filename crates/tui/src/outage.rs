@@ -160,7 +160,10 @@ mod tests {
         .into_iter()
         .enumerate()
         {
-            assert!(app.handle_event(ms(10 + i as u64 * 100), ev).is_empty(), "{ev:?}");
+            assert!(
+                app.handle_event(ms(10 + i as u64 * 100), ev).is_empty(),
+                "{ev:?}"
+            );
         }
         assert_eq!(
             app.handle_event(ms(900), Event::Key(Key::char(' '))),
@@ -183,12 +186,18 @@ mod tests {
         assert!(app.reconnecting().is_none());
         // The key held before the outage is forgotten.
         let acts = app.handle_event(ms(300), Event::Tick);
-        assert!(acts.iter().all(|a| match a {
-            Action::Send(Command::SetAllFinite(m)) => m.iter().all(|t| t.throttle.get() == 0),
-            _ => false,
-        }), "{acts:?}");
+        assert!(
+            acts.iter().all(|a| match a {
+                Action::Send(Command::SetAllFinite(m)) => m.iter().all(|t| t.throttle.get() == 0),
+                _ => false,
+            }),
+            "{acts:?}"
+        );
         let acts = app.handle_event(ms(310), Event::Key(Key::char('w')));
-        assert!(matches!(acts[..], [Action::Send(Command::SetAllFinite(m))] if m[0].throttle.get() == 50), "{acts:?}");
+        assert!(
+            matches!(acts[..], [Action::Send(Command::SetAllFinite(m))] if m[0].throttle.get() == 50),
+            "{acts:?}"
+        );
         // A dashboard that only watches sends nothing on its return.
         let mut app = App::new();
         app.set_reconnecting(down());

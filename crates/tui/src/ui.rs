@@ -165,12 +165,15 @@ fn render_header(app: &App, what: &str, area: Rect, buf: &mut Buffer) {
     ];
     if let Some(r) = app.reconnecting() {
         spans.push(Span::raw(" LINK DOWN ").bold().reversed().red());
-        spans.push(Span::raw(format!(
-            " reconnecting (attempt {}, next in {:.1} s): {} · nothing is driven · ",
-            r.attempts + 1,
-            r.next_attempt_in.as_secs_f64(),
-            r.error
-        )).red());
+        spans.push(
+            Span::raw(format!(
+                " reconnecting (attempt {}, next in {:.1} s): {} · nothing is driven · ",
+                r.attempts + 1,
+                r.next_attempt_in.as_secs_f64(),
+                r.error
+            ))
+            .red(),
+        );
     }
     if !dev.transport.is_empty() {
         spans.push(Span::raw(dev.transport.clone()));

@@ -137,8 +137,8 @@ pub fn run(args: &DashboardArgs, link: &LinkArgs, json: bool, con: &mut Console<
         ..SessionConfig::dashboard()
     };
     let reopen_link = link.clone();
-    let mut session = Session::new(rover, twin, app, config)
-        .with_reconnect(move || reopen_link.open_watched());
+    let mut session =
+        Session::new(rover, twin, app, config).with_reconnect(move || reopen_link.open_watched());
     if let Some(g) = gains {
         session = session.with_gains(g);
     }

@@ -124,11 +124,12 @@ impl Session {
         self.down.is_some()
     }
 
-    /// Whether the last command that reached the board was Kill All
-    /// Motors (after [`Session::finish`]: whether leaving stopped them).
+    /// Whether the last command that reached the board and acts on the
+    /// motors was Kill All Motors (after [`Session::finish`]: whether
+    /// leaving stopped them, as far as the board confirmed).
     #[must_use]
     pub fn motors_stopped(&self) -> bool {
-        self.stopped
+        self.killed
     }
 
     /// The link failed: reconnect if the session does, else end.

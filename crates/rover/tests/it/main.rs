@@ -12,6 +12,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod arena;
 mod browser;
 mod busy;
 mod cli;

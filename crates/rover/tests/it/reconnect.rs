@@ -137,7 +137,10 @@ fn run_for(s: &mut Session, d: Duration, press: bool) {
     let mut next_press = Instant::now();
     while Instant::now() < end {
         if press && Instant::now() >= next_press {
-            assert_eq!(s.handle(Event::Key(Key::char('w'))).unwrap(), Flow::Continue);
+            assert_eq!(
+                s.handle(Event::Key(Key::char('w'))).unwrap(),
+                Flow::Continue
+            );
             next_press += Duration::from_millis(50);
         }
         let flow = s.turn(&mut NoInput, Duration::from_millis(10)).unwrap();
@@ -163,8 +166,16 @@ fn teleop_reconnects_with_backoff_and_drives_nothing_until_a_new_key() {
     // stops the rover by itself.
     run_for(&mut s, Duration::from_millis(800), true);
     assert!(s.is_reconnecting());
-    assert_eq!(bench.device.received().len(), before, "nothing reached the board");
-    assert_eq!(bench.device.motors(), [0; 4], "the motor timeout stopped it (D8)");
+    assert_eq!(
+        bench.device.received().len(),
+        before,
+        "nothing reached the board"
+    );
+    assert_eq!(
+        bench.device.motors(),
+        [0; 4],
+        "the motor timeout stopped it (D8)"
+    );
     // Backoff: attempts at about 0.1, 0.3, 0.7 s, not one every turn.
     let tries = bench.attempts.load(Ordering::SeqCst);
     assert!((2..=4).contains(&tries), "{tries} attempts in 0.8 s");
