@@ -343,6 +343,8 @@ pub enum TopCommand {
     Dashboard(dashboard::DashboardArgs),
     /// Drive from the keyboard (or a game controller), with a dead-man refresh
     Teleop(teleop::TeleopArgs),
+    /// An interactive prompt on one open link: commands, `watch` in the background, history
+    Shell(cmd::shell::ShellArgs),
     /// Bridge the board to an MQTT broker as roverhat/ID/... until Ctrl-C
     Bridge(cmd::bridge::BridgeArgs),
     /// Every rover on an MQTT broker, live; `send NAME|all COMMAND`, `drive NAME L R`
@@ -434,6 +436,7 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
         }
         TopCommand::Dashboard(args) => dashboard::run(args, link, json, con),
         TopCommand::Teleop(args) => teleop::run(args, link, json, con),
+        TopCommand::Shell(args) => cmd::shell::run(args, link, json, con),
         TopCommand::Bridge(args) => cmd::bridge::run(args, link, json, con),
         TopCommand::Fleet(args) => cmd::fleet::run(args, link, json, con),
         TopCommand::Serve(args) => cmd::serve::run(args, link, json, con),

@@ -181,7 +181,7 @@ pub fn device_code(e: &Error) -> Option<ResponseCode> {
 /// Milliseconds from a successful answer to the reset it schedules (D10).
 pub use roverhat::protocol::effect::reset_after_ms;
 
-fn reply_text(req: &Request, reply: &Reply) -> String {
+pub(crate) fn reply_text(req: &Request, reply: &Reply) -> String {
     let id = req.command_id();
     let mut text = format!(
         "{id}: {} in {}",
@@ -204,7 +204,7 @@ fn reply_text(req: &Request, reply: &Reply) -> String {
     text
 }
 
-fn reply_json(rover: &Rover, req: &Request, reply: &Reply) -> Map<String, Value> {
+pub(crate) fn reply_json(rover: &Rover, req: &Request, reply: &Reply) -> Map<String, Value> {
     let id = req.command_id();
     let mut m = Map::new();
     m.insert("link".into(), rover.link_name().into());

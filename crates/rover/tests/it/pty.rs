@@ -117,9 +117,9 @@ impl OnPty {
     }
 }
 
-/// The text a terminal shows on each row, roughly: escape sequences
-/// removed, split at line feeds and carriage returns (a row rewritten in
-/// place after `\r` is a new piece).
+/// The pieces of text a terminal shows, roughly: split at line feeds,
+/// carriage returns and cursor or erase sequences (text after one of
+/// them starts a new piece), colours and other attributes removed.
 pub fn pieces(out: &str) -> Vec<String> {
     let mut plain = String::new();
     let mut chars = out.chars().peekable();
@@ -130,6 +130,9 @@ pub fn pieces(out: &str) -> Vec<String> {
                 chars.next();
                 for d in chars.by_ref() {
                     if ('@'..='~').contains(&d) {
+                        if d != 'm' {
+                            plain.push('\n');
+                        }
                         break;
                     }
                 }
@@ -190,4 +193,122 @@ fn watch_keeps_the_wide_table_on_a_wide_terminal() {
     run.wait_exit(Duration::from_secs(20)).expect("watch ended");
     let out = run.wait_for("2 readings", Duration::from_secs(5));
     assert!(out.contains(roverhat_cli::watch::TABLE_HEADER), "{out}");
+}
+
+/// Rows of readings in the compact table: twelve numbers.
+fn reading_rows(out: &str) -> usize {
+    pieces(out)
+        .iter()
+        .filter(|p| {
+            let cells: Vec<&str> = p.split_whitespace().collect();
+            cells.len() == 12 && cells.iter().all(|c| c.parse::<f64>().is_ok())
+        })
+        .count()
+}
+
+#[test]
+fn shell_runs_commands_a_background_watch_and_survives_ctrl_c() {
+    let dir = tempfile::tempdir().unwrap();
+    let history = dir.path().join("history");
+    let history_s = history.to_str().unwrap().to_owned();
+    let mut sh = OnPty::start(
+        &["--sim", "shell", "--history", &history_s],
+        80,
+        24,
+        dir.path(),
+    );
+    let long = Duration::from_secs(15);
+    sh.wait_for("rover> ", long);
+    // A command, as on the command line.
+    sh.type_bytes(b"nop\r");
+    sh.wait_for("0x0016 (No Operation): SUCCESS", long);
+    sh.wait_for_count("rover> ", 2, long);
+    // A watch in the background: rows come while the prompt is there.
+    sh.type_bytes(b"watch --rate 20\r");
+    let t0 = Instant::now();
+    while reading_rows(&sh.output()) < 5 {
+        assert!(t0.elapsed() < long, "no readings:\n{}", sh.output());
+        thread::sleep(Duration::from_millis(20));
+    }
+    let out = sh.output();
+    assert!(out.contains("telemetry was off: turning it on"), "{out}");
+    for p in pieces(&out) {
+        assert!(p.chars().count() < 80, "{p:?} in\n{out}");
+    }
+    // Ctrl-C stops the watch, not the shell.
+    sh.type_bytes(b"\x03");
+    let out = sh.wait_for("watch stopped:", long);
+    assert!(out.contains("telemetry off again"), "{out}");
+    let rows = reading_rows(&out);
+    thread::sleep(Duration::from_millis(300));
+    assert_eq!(
+        reading_rows(&sh.output()),
+        rows,
+        "rows after the watch stopped"
+    );
+    // Still there: Tab completes a word, Up brings back the last line.
+    sh.type_bytes(b"telem\toff\r");
+    sh.wait_for("0x0019 (Control Telemetry): SUCCESS", long);
+    sh.type_bytes(b"kill\r");
+    sh.wait_for("0x0007 (Kill All Motors): SUCCESS", long);
+    sh.type_bytes(b"\x1b[A\r");
+    sh.wait_for_count("0x0007 (Kill All Motors): SUCCESS", 2, long);
+    // A mistake is reported and the shell goes on.
+    sh.type_bytes(b"throttle 1=150\r");
+    sh.wait_for("invalid argument '1=150'", long);
+    // Ctrl-D leaves, stopping the motors.
+    sh.type_bytes(b"\x04");
+    let status = sh.wait_exit(long).expect("the shell ended");
+    let out = sh.wait_for("motors stopped (Kill All Motors)", long);
+    assert!(status.success(), "{out}");
+    let kept = std::fs::read_to_string(&history).unwrap();
+    for line in ["nop", "watch --rate 20", "telemetry off", "kill"] {
+        assert!(kept.lines().any(|l| l == line), "{line:?} not in {kept:?}");
+    }
+}
+
+#[test]
+fn shell_exit_stops_the_motors_of_a_twin_served_elsewhere() {
+    // `rover sim` on TCP: the shell drives, `exit` sends Kill All Motors
+    // and says the board took it, and the link is free for the next one.
+    let dir = tempfile::tempdir().unwrap();
+    let mut sim = Process::new(assert_cmd::cargo::cargo_bin("rover"))
+        .args(["sim", "--tcp", "127.0.0.1:0", "--nvm", ":memory:"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut banner = String::new();
+    let mut out = std::io::BufReader::new(sim.stdout.take().unwrap());
+    let addr = loop {
+        banner.clear();
+        assert!(std::io::BufRead::read_line(&mut out, &mut banner).unwrap() > 0);
+        if let Some(a) = banner.trim().strip_prefix("tcp: ") {
+            break a.to_owned();
+        }
+    };
+    let mut sh = OnPty::start(
+        &["--tcp", &addr, "shell", "--no-history"],
+        100,
+        24,
+        dir.path(),
+    );
+    let long = Duration::from_secs(15);
+    sh.wait_for("rover> ", long);
+    sh.type_bytes(b"throttle 1=40 2=40\r");
+    sh.wait_for("SUCCESS", long);
+    sh.type_bytes(b"exit\r");
+    let status = sh.wait_exit(long).expect("the shell ended");
+    let out = sh.wait_for("motors stopped", long);
+    assert!(status.success(), "{out}");
+    // The next client gets the twin.
+    let r = roverhat_cli::run(["rover", "--tcp", &addr, "--json", "nop"]);
+    assert_eq!(r.exit, roverhat_cli::Exit::Success, "{}", r.stderr);
+    let _ = sim.kill();
+    let _ = sim.wait();
+    assert!(
+        !dir.path().join(".local").exists(),
+        "--no-history wrote a file"
+    );
 }
