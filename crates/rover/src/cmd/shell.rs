@@ -607,6 +607,13 @@ impl Shell<'_, '_> {
         self.printer = None;
     }
 
+    fn sent_text(&self) -> String {
+        match self.sent {
+            1 => String::from("1 command"),
+            n => format!("{n} commands"),
+        }
+    }
+
     /// Leaving: the watch stops, the motors are stopped.
     fn leave(&mut self) -> Exit {
         self.stop_watch("stopped");
@@ -615,8 +622,8 @@ impl Shell<'_, '_> {
             None => {
                 let f = Failure::Usage(String::from("the link was lost"));
                 self.con.note(&format!(
-                    "shell: {} commands; {}\n",
-                    self.sent,
+                    "shell: {} sent; {}\n",
+                    self.sent_text(),
                     crate::dashboard::stop_text(false, Some(&f))
                 ));
                 return Exit::Transport;
@@ -625,16 +632,16 @@ impl Shell<'_, '_> {
         match outcome {
             Ok(name) => {
                 self.con.note(&format!(
-                    "shell: {} commands on {name}; motors stopped (Kill All Motors)\n",
-                    self.sent
+                    "shell: {} sent on {name}; motors stopped (Kill All Motors)\n",
+                    self.sent_text()
                 ));
                 Exit::Success
             }
             Err(e) => {
                 let f = Failure::Sdk(e);
                 self.con.note(&format!(
-                    "shell: {} commands; {}\n",
-                    self.sent,
+                    "shell: {} sent; {}\n",
+                    self.sent_text(),
                     crate::dashboard::stop_text(false, Some(&f))
                 ));
                 f.exit()
