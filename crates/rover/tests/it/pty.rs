@@ -312,3 +312,34 @@ fn shell_exit_stops_the_motors_of_a_twin_served_elsewhere() {
         "--no-history wrote a file"
     );
 }
+
+#[test]
+fn shell_reads_a_script_without_a_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = assert_cmd::Command::cargo_bin("rover")
+        .unwrap()
+        .args(["--sim", "--json", "shell", "--no-history"])
+        .env("HOME", dir.path())
+        .write_stdin("nop\nthrottle 1=20@1s\nbogus\nkill\n")
+        .timeout(Duration::from_secs(20))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let answers: Vec<serde_json::Value> = stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let ids: Vec<i64> = answers
+        .iter()
+        .map(|a| a["command_id"].as_i64().unwrap())
+        .collect();
+    assert_eq!(ids, [0x16, 0x14, 0x07], "{stdout}");
+    assert!(stderr.contains("unknown command 'bogus'"), "{stderr}");
+    assert!(stderr.contains("3 commands sent"), "{stderr}");
+    assert!(
+        stderr.contains("motors stopped (Kill All Motors)"),
+        "{stderr}"
+    );
+}

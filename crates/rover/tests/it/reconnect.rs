@@ -325,3 +325,46 @@ fn dashboard_frames_show_the_outage_and_the_truth_about_the_kill() {
     assert!(err.contains("Kill All Motors could not be sent"), "{err}");
     assert!(!err.contains("motors stopped"), "{err}");
 }
+
+#[test]
+fn dashboard_csa_gains_flag_sets_the_full_scale() {
+    let server = FakeServer::start();
+    let args = [
+        "--tcp",
+        &server.addr,
+        "dashboard",
+        "--once",
+        "--interval",
+        "200ms",
+    ];
+    let r = roverhat_cli::run(std::iter::once("rover").chain(args.iter().copied()).chain([
+        "--size",
+        "140x30",
+        "--csa-gains",
+        "1",
+        "1",
+        "3",
+        "3",
+    ]));
+    assert_eq!(r.exit, Exit::Success, "{}", r.stderr);
+    assert!(r.stdout.contains("FS ±0.825/3.3"), "{}", r.stdout);
+    // Without the flag: the default gain's full scale only.
+    let r = roverhat_cli::run(
+        std::iter::once("rover")
+            .chain(args.iter().copied())
+            .chain(["--size", "140x30"]),
+    );
+    assert!(r.stdout.contains("FS ±0.825 "), "{}", r.stdout);
+    // A gain the board would refuse is refused before anything is sent.
+    let before = server.connections();
+    let r = roverhat_cli::run(std::iter::once("rover").chain(args.iter().copied()).chain([
+        "--csa-gains",
+        "1",
+        "1",
+        "3",
+        "9",
+    ]));
+    assert_eq!(r.exit, Exit::Usage, "{}", r.stderr);
+    assert!(r.stderr.contains("--csa-gains"), "{}", r.stderr);
+    assert_eq!(server.connections(), before);
+}
