@@ -61,6 +61,7 @@ const TICK: Duration = Duration::from_millis(50);
 
 /// Arguments of `rover shell`.
 #[derive(Debug, Clone, Args)]
+#[command(after_help = SHELL_HELP)]
 pub struct ShellArgs {
     /// Keep the history in FILE [default: $XDG_STATE_HOME/rover/shell_history, else
     /// ~/.local/state/rover/shell_history]
