@@ -12,6 +12,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod arena;
 mod browser;
 mod busy;
 mod cli;
@@ -19,7 +20,9 @@ mod device;
 mod drive;
 mod fleet;
 mod network;
+mod pty;
 mod qemu;
+mod reconnect;
 mod record;
 mod serve;
 mod session;
