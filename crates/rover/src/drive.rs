@@ -50,7 +50,7 @@ pub enum ModeArg {
 #[derive(Debug, Clone, Args)]
 pub struct DriveArgs {
     /// Drive mode to start in (`m` switches)
-    #[arg(long, value_enum, default_value_t = ModeArg::Tank, help_heading = "Driving")]
+    #[arg(long, value_enum, ignore_case = true, default_value_t = ModeArg::Tank, help_heading = "Driving")]
     pub mode: ModeArg,
 
     /// Keyboard speed to start with: a level 1..=10, 10 % of full throttle a level

@@ -51,7 +51,7 @@
 //! // A throttle out of range never needs a link: it is refused first.
 //! let r = roverhat_cli::run(["rover", "throttle", "1=150"]);
 //! assert_eq!(r.exit.code(), 2);
-//! assert!(r.stderr.contains("-100..=100"));
+//! assert!(r.stderr.contains("-100 to 100"));
 //! ```
 
 use std::ffi::OsString;
@@ -61,11 +61,14 @@ use std::io::Write;
 use clap::{Parser, Subcommand};
 
 pub mod cmd;
+pub mod config;
 pub mod drive;
+pub mod errors;
 pub mod hex;
 pub mod interrupt;
 pub mod keys;
 pub mod link;
+pub mod logging;
 pub mod output;
 pub mod session;
 pub mod vocab;
@@ -178,16 +181,59 @@ impl Failure {
             Failure::Sdk(e) => Exit::for_error(e),
         }
     }
+
+    /// The kind of failure, as `--json` names it ([`errors`]).
+    #[must_use]
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Failure::Usage(_) => "usage",
+            Failure::Sdk(e) => errors::sdk_kind(e),
+        }
+    }
+
+    /// What went wrong, without the hint. A command whose answer was lost
+    /// may still have been carried out: the message says so.
+    #[must_use]
+    pub fn message(&self) -> String {
+        match self {
+            Failure::Usage(m) => m.clone(),
+            Failure::Sdk(e @ roverhat::Error::NoResponse { command, .. })
+                if *command != roverhat::CommandId::Nop =>
+            {
+                format!(
+                    "{e}; the command was sent and may have been carried out (only its answer \
+                     was lost)"
+                )
+            }
+            Failure::Sdk(e) => e.to_string(),
+        }
+    }
+
+    /// What to try next, when there is something to say.
+    #[must_use]
+    pub fn hint(&self) -> Option<String> {
+        match self {
+            Failure::Usage(_) => None,
+            Failure::Sdk(e @ roverhat::Error::NoResponse { command, .. })
+                if *command != roverhat::CommandId::Nop =>
+            {
+                Some(format!(
+                    "if the motors may be running, `rover kill` stops them (Kill is safe to \
+                     repeat); then {}",
+                    e.hint().unwrap_or("check the link")
+                ))
+            }
+            Failure::Sdk(e) => e.hint().map(str::to_owned),
+        }
+    }
 }
 
 impl fmt::Display for Failure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Failure::Usage(m) => f.write_str(m),
-            Failure::Sdk(e) => match e.hint() {
-                Some(hint) => write!(f, "{e}\nhint: {hint}"),
-                None => write!(f, "{e}"),
-            },
+        f.write_str(&self.message())?;
+        match self.hint() {
+            Some(hint) => write!(f, "\nhint: {hint}"),
+            None => Ok(()),
         }
     }
 }
@@ -204,12 +250,19 @@ impl From<roverhat::Error> for Failure {
 /// terminal (for `watch`'s refreshing table).
 ///
 /// A closed stdout (`rover watch | head -3`) is remembered, so streaming
-/// commands can stop quietly ([`Console::closed`]).
+/// commands can stop quietly ([`Console::closed`]). Under `--json` the
+/// console also remembers the last error it wrote, so that a failure
+/// always ends with one JSON object on stdout ([`errors`]).
 pub struct Console<'a> {
     out: &'a mut dyn Write,
     err: &'a mut dyn Write,
     tty: bool,
     closed: bool,
+    json: bool,
+    /// The last `error: ...` written to stderr: message, hint and kind.
+    last_error: Option<(String, Option<String>, Option<&'static str>)>,
+    /// Whether the failure was already told as JSON on stdout.
+    json_told: bool,
 }
 
 impl fmt::Debug for Console<'_> {
@@ -229,7 +282,27 @@ impl<'a> Console<'a> {
             err,
             tty,
             closed: false,
+            json: false,
+            last_error: None,
+            json_told: false,
         }
+    }
+
+    /// Whether failures are also told as one JSON object on stdout.
+    #[must_use]
+    pub fn json(&self) -> bool {
+        self.json
+    }
+
+    /// Tells failures as JSON too (`--json`).
+    pub fn set_json(&mut self, json: bool) {
+        self.json = json;
+    }
+
+    /// Notes that the failure has been told as a JSON object on stdout
+    /// already (a device refusal, a damaged frame), so no other follows.
+    pub fn json_told(&mut self) {
+        self.json_told = true;
     }
 
     /// Whether stdout is a terminal.
@@ -263,6 +336,10 @@ impl<'a> Console<'a> {
     /// Writes `text` to stderr; errors there are ignored, as there is
     /// nowhere left to report them.
     pub fn note(&mut self, text: &str) {
+        let text = errors::tidy(text);
+        if let Some((message, hint)) = errors::error_of(&text) {
+            self.last_error = Some((message, hint, None));
+        }
         let _ = self
             .err
             .write_all(text.as_bytes())
@@ -272,7 +349,27 @@ impl<'a> Console<'a> {
     /// Reports `failure` on stderr (`error: ...`) and returns its status.
     pub fn fail(&mut self, failure: &Failure) -> Exit {
         self.note(&format!("error: {failure}\n"));
+        self.last_error = Some((
+            errors::tidy(&failure.message()),
+            failure.hint().map(|h| errors::tidy(&h)),
+            Some(failure.kind()),
+        ));
         failure.exit()
+    }
+
+    /// Under `--json`, prints the one JSON object of a failed command
+    /// unless it was told already.
+    pub fn finish(&mut self, exit: Exit) {
+        if !self.json || exit == Exit::Success || self.json_told {
+            return;
+        }
+        let (message, hint, kind) = self
+            .last_error
+            .take()
+            .unwrap_or_else(|| (String::from("the command failed"), None, None));
+        let line = errors::json_line(exit, kind, &message, hint.as_deref());
+        self.json_told = true;
+        self.print(&line);
     }
 }
 
@@ -289,7 +386,12 @@ Exit status:
 
 Device commands need exactly one link: --port PATH, --tcp ADDR, --sim (the
 in-process twin), or --ble with the cargo feature `ble`. `rover ports` lists
-serial ports.";
+serial ports. Without a link flag, ROVER_PORT or ROVER_TCP names the link,
+else port or tcp in the configuration file; `rover link` shows which, and
+where it came from.
+
+With --json every failure prints one object on stdout:
+  {\"ok\":false,\"kind\":\"usage|device|invalid|transport\",\"exit_code\":N,\"error\":\"...\",\"hint\":...}";
 
 /// The `rover` command line.
 #[derive(Debug, Clone, Parser)]
@@ -301,9 +403,13 @@ serial ports.";
     after_help = EXIT_HELP
 )]
 pub struct Cli {
-    /// Print JSON (one object per line) instead of text.
+    /// Print JSON (one object per line) instead of text; a failure is one object too
     #[arg(long, global = true)]
     pub json: bool,
+
+    /// Log every frame sent and received on stderr, with timing: -v frames, -vv bytes too [env: RUST_LOG]
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
 
     /// The link to the board.
     #[command(flatten)]
@@ -353,9 +459,19 @@ pub enum TopCommand {
     #[cfg(feature = "ble")]
     #[command(subcommand)]
     Ble(ble::BleCommand),
+    /// Bluetooth LE tools (needs the cargo feature `ble`)
+    #[cfg(not(feature = "ble"))]
+    #[command(hide = true)]
+    Ble(cmd::shellgen::Unbuilt),
     /// Encode and decode UART frames offline
     #[command(subcommand)]
     Frame(frame::FrameCommand),
+    /// Show the link a command would use and where it came from (flags, ROVER_PORT/ROVER_TCP, the config file)
+    Link,
+    /// Print a shell completion script: `rover completions bash > ~/.local/share/bash-completion/completions/rover`
+    Completions(cmd::shellgen::CompletionsArgs),
+    /// Write the man page rover(1) to stdout, or the pages of every subcommand to --out DIR
+    Man(cmd::shellgen::ManArgs),
 }
 
 /// Parses `args` (the first is the program name), runs the command and
@@ -385,7 +501,15 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    let cli = match Cli::try_parse_from(args) {
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    // Known before parsing, so that a usage error is JSON too.
+    con.set_json(
+        args.iter()
+            .skip(1)
+            .take_while(|a| *a != "--")
+            .any(|a| a == "--json"),
+    );
+    let cli = match Cli::try_parse_from(&args) {
         Ok(cli) => cli,
         Err(e) => {
             let mut text = e.render().to_string();
@@ -394,6 +518,7 @@ where
             }
             return if e.use_stderr() {
                 con.note(&text);
+                con.finish(Exit::Usage);
                 Exit::Usage
             } else {
                 // --help and --version.
@@ -402,12 +527,52 @@ where
             };
         }
     };
-    dispatch(&cli, con)
+    con.set_json(cli.json);
+    logging::init(cli.verbose);
+    let exit = dispatch(cli, con);
+    con.finish(exit);
+    exit
 }
 
-fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
+/// The subcommands that open a link, and so take the default link of
+/// [`config`].
+fn takes_a_link(command: &TopCommand) -> bool {
+    matches!(
+        command,
+        TopCommand::Device(_)
+            | TopCommand::Send(_)
+            | TopCommand::Watch(_)
+            | TopCommand::Record(_)
+            | TopCommand::Ping(_)
+            | TopCommand::Dashboard(_)
+            | TopCommand::Teleop(_)
+            | TopCommand::Bridge(_)
+            | TopCommand::Serve(_)
+            | TopCommand::Link
+    )
+}
+
+fn dispatch(mut cli: Cli, con: &mut Console<'_>) -> Exit {
+    if takes_a_link(&cli.command) {
+        let resolved = config::Defaults::load().and_then(|d| cli.link.resolve(&d));
+        if let Err(f) = resolved {
+            return con.fail(&f);
+        }
+    }
     let json = cli.json;
     let link = &cli.link;
+    let offline = match &cli.command {
+        TopCommand::Ports => Some("rover ports opens no link"),
+        TopCommand::Frame(_) => Some("rover frame works offline and opens no link"),
+        TopCommand::Demo(_) => Some("rover demo runs its own in-process twin"),
+        TopCommand::Completions(_) | TopCommand::Man(_) => Some("this command opens no link"),
+        _ => None,
+    };
+    if let Some(why) = offline {
+        if let Err(f) = link.refuse(why) {
+            return con.fail(&f);
+        }
+    }
     match &cli.command {
         TopCommand::Device(cmd) => {
             let (word, args) = cmd.words();
@@ -424,14 +589,7 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
         TopCommand::Ping(args) => ping::run(args, link, json, con),
         TopCommand::Ports => ports::run(json, con),
         TopCommand::Sim(args) => sim::serve(args, link, con),
-        TopCommand::Demo(args) => {
-            if link.any() {
-                return con.fail(&Failure::Usage(String::from(
-                    "rover demo runs its own in-process twin; drop the link flags",
-                )));
-            }
-            demo::run(args, json, con)
-        }
+        TopCommand::Demo(args) => demo::run(args, json, con),
         TopCommand::Dashboard(args) => dashboard::run(args, link, json, con),
         TopCommand::Teleop(args) => teleop::run(args, link, json, con),
         TopCommand::Bridge(args) => cmd::bridge::run(args, link, json, con),
@@ -439,11 +597,23 @@ fn dispatch(cli: &Cli, con: &mut Console<'_>) -> Exit {
         TopCommand::Serve(args) => cmd::serve::run(args, link, json, con),
         #[cfg(feature = "ble")]
         TopCommand::Ble(cmd) => ble::run(cmd, json, con),
+        #[cfg(not(feature = "ble"))]
+        TopCommand::Ble(_) => con.fail(&Failure::Usage(String::from(
+            "rover ble needs rover built with the cargo feature `ble` \
+             (cargo install --path crates/rover --features ble)",
+        ))),
         TopCommand::Frame(cmd) => {
             let r = frame::run(cmd, json);
+            if json && r.exit == Exit::Invalid {
+                // The decoded object carries the error.
+                con.json_told();
+            }
             con.print(&r.stdout);
             con.note(&r.stderr);
             r.exit
         }
+        TopCommand::Link => cmd::shellgen::link(link, json, con),
+        TopCommand::Completions(args) => cmd::shellgen::completions(args, con),
+        TopCommand::Man(args) => cmd::shellgen::man(args, con),
     }
 }

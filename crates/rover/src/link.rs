@@ -34,6 +34,7 @@ use clap::Args;
 use roverhat::transport::serial::DEFAULT_BAUD;
 use roverhat::transport::{SerialTransport, TcpTransport};
 use roverhat::{Config, Rover};
+use roverhat_protocol::frame::{COMMAND_FRAME_LEN, RESPONSE_FRAME_LEN};
 
 use roverhat::sim::{SimHandle, TwinConfig};
 
@@ -95,6 +96,23 @@ pub struct LinkArgs {
         help_heading = "Link"
     )]
     pub timeout: Option<Duration>,
+
+    /// `--ble` in a build without the feature: refused with the feature's name.
+    #[cfg(not(feature = "ble"))]
+    #[arg(
+        long = "ble",
+        global = true,
+        hide = true,
+        num_args = 0..=1,
+        require_equals = true,
+        default_missing_value = ""
+    )]
+    pub ble_unbuilt: Option<String>,
+
+    /// Where the link, `--baud` and `--timeout` came from (flags, the
+    /// environment or the configuration file, [`LinkArgs::resolve`]).
+    #[arg(skip)]
+    pub origin: crate::config::LinkOrigin,
 }
 
 /// The link a command line names.
@@ -159,6 +177,110 @@ impl LinkArgs {
         !self.given().is_empty()
     }
 
+    /// The flags of the link group given (the links, `--baud`, `--timeout`,
+    /// `--token`), for the subcommands that open no link and refuse them.
+    #[must_use]
+    pub fn flags_given(&self) -> Vec<&'static str> {
+        let mut v = self.given();
+        #[cfg(not(feature = "ble"))]
+        if self.ble_unbuilt.is_some() {
+            v.push("--ble");
+        }
+        if self.baud.is_some() {
+            v.push("--baud");
+        }
+        if self.timeout.is_some() {
+            v.push("--timeout");
+        }
+        if self.token.is_some() {
+            v.push("--token");
+        }
+        #[cfg(feature = "tls")]
+        if self.tls_ca.is_some() {
+            v.push("--tls-ca");
+        }
+        v
+    }
+
+    /// Refuses the link flags for a subcommand that opens no link.
+    ///
+    /// # Errors
+    /// [`Failure::Usage`] naming the flags given and why they do not apply.
+    pub fn refuse(&self, why: &str) -> Result<(), Failure> {
+        let given = self.flags_given();
+        if given.is_empty() {
+            Ok(())
+        } else {
+            Err(Failure::Usage(format!(
+                "{why}; drop {}",
+                given.join(" and ")
+            )))
+        }
+    }
+
+    /// Fills in the link, `--baud` and `--timeout` from `defaults` where the
+    /// command line gives none (`ROVER_PORT` / `ROVER_TCP` over the
+    /// configuration file), and notes where each came from in
+    /// [`LinkArgs::origin`].
+    ///
+    /// # Errors
+    /// [`Failure::Usage`] when both variables are set, or the file's
+    /// timeout is not a duration.
+    pub fn resolve(&mut self, defaults: &crate::config::Defaults) -> Result<(), Failure> {
+        use crate::config::{Origin, ENV_PORT, ENV_TCP};
+        #[cfg(not(feature = "ble"))]
+        let ble_flag = self.ble_unbuilt.is_some();
+        #[cfg(feature = "ble")]
+        let ble_flag = false;
+        let file = defaults.file.as_ref();
+        if !self.any() && !ble_flag {
+            match (&defaults.env_port, &defaults.env_tcp) {
+                (Some(_), Some(_)) => {
+                    return Err(Failure::Usage(format!(
+                        "{ENV_PORT} and {ENV_TCP} each name a link; unset one (a link flag \
+                         on the command line wins over both)"
+                    )))
+                }
+                (Some(p), None) => {
+                    self.port = Some(p.clone());
+                    self.origin.link = Origin::Env(ENV_PORT);
+                }
+                (None, Some(t)) => {
+                    self.tcp = Some(t.clone());
+                    self.origin.link = Origin::Env(ENV_TCP);
+                }
+                (None, None) => {
+                    if let Some((path, f)) = file {
+                        if let Some(p) = &f.port {
+                            self.port = Some(p.clone());
+                            self.origin.link = Origin::File(path.clone());
+                        } else if let Some(t) = &f.tcp {
+                            self.tcp = Some(t.clone());
+                            self.origin.link = Origin::File(path.clone());
+                        }
+                    }
+                }
+            }
+        }
+        if self.baud.is_some() {
+            self.origin.baud = Origin::Flag;
+        } else if let (Some((path, f)), true) = (file, self.port.is_some()) {
+            // A baud rate is a serial port's: over TCP only --baud says the
+            // far end is a UART.
+            if let Some(b) = f.baud {
+                self.baud = Some(b);
+                self.origin.baud = Origin::File(path.clone());
+            }
+        }
+        if self.timeout.is_some() {
+            self.origin.timeout = Origin::Flag;
+        } else if let Some((t, path)) = defaults.file_timeout()? {
+            self.timeout = Some(t);
+            self.origin.timeout = Origin::File(path);
+        }
+        Ok(())
+    }
+
     /// The one link named.
     ///
     /// # Errors
@@ -177,6 +299,14 @@ impl LinkArgs {
                 "--baud 0 is not a baud rate; the board runs at 115200",
             )));
         }
+        #[cfg(not(feature = "ble"))]
+        if self.ble_unbuilt.is_some() {
+            return Err(Failure::Usage(String::from(
+                "--ble needs rover built with the cargo feature `ble` \
+                 (cargo install --path crates/rover --features ble)",
+            )));
+        }
+        self.check_timeout()?;
         if let Some(path) = &self.port {
             return Ok(LinkChoice::Serial {
                 path: path.clone(),
@@ -184,7 +314,7 @@ impl LinkArgs {
             });
         }
         if let Some(addr) = &self.tcp {
-            return Ok(LinkChoice::Tcp(addr.clone()));
+            return Ok(LinkChoice::Tcp(tcp_address(addr)));
         }
         #[cfg(feature = "ble")]
         if let Some(target) = &self.ble {
@@ -197,6 +327,30 @@ impl LinkArgs {
             return Ok(LinkChoice::Server(url.clone()));
         }
         Err(Failure::Usage(no_link_message(&ports::list())))
+    }
+
+    /// Refuses a `--timeout` shorter than one round trip on a wire of known
+    /// baud rate: it could only ever time out, after the command was sent.
+    fn check_timeout(&self) -> Result<(), Failure> {
+        let (Some(timeout), Some(baud)) = (self.timeout, self.wire_baud()) else {
+            return Ok(());
+        };
+        let least = round_trip(baud);
+        if timeout >= least {
+            return Ok(());
+        }
+        let from = match &self.origin.timeout {
+            crate::config::Origin::File(p) => format!(" (timeout in {})", p.display()),
+            _ => String::new(),
+        };
+        Err(Failure::Usage(format!(
+            "--timeout {} ms{from} is shorter than one round trip at {baud} baud \
+             ({COMMAND_FRAME_LEN} bytes out and {RESPONSE_FRAME_LEN} back take {:.1} ms); \
+             give at least {} ms, or leave --timeout out (50 ms)",
+            timeout.as_millis(),
+            least.as_secs_f64() * 1000.0,
+            least.as_millis() + u128::from(least.subsec_nanos() % 1_000_000 != 0),
+        )))
     }
 
     /// The client settings the flags ask for.
@@ -323,6 +477,29 @@ fn is_ble_address(text: &str) -> bool {
             .all(|p| p.len() == 2 && p.chars().all(|c| c.is_ascii_hexdigit()))
 }
 
+/// How long one command and its answer take on a UART at `baud`: a
+/// command frame out and a response frame back, 10 bits a byte (8N1).
+///
+/// ```
+/// let rt = roverhat_cli::link::round_trip(115_200);
+/// assert_eq!(rt.as_micros(), 5729); // 66 bytes * 10 bits / 115200 baud
+/// ```
+#[must_use]
+pub fn round_trip(baud: u32) -> Duration {
+    let bits = (COMMAND_FRAME_LEN + RESPONSE_FRAME_LEN) as u64 * 10;
+    Duration::from_nanos(bits * 1_000_000_000 / u64::from(baud.max(1)))
+}
+
+/// `--tcp` as a socket address: a bare port is on 127.0.0.1, as
+/// `rover sim --tcp PORT` listens.
+#[must_use]
+pub fn tcp_address(addr: &str) -> String {
+    match addr.trim().parse::<u16>() {
+        Ok(port) => format!("127.0.0.1:{port}"),
+        Err(_) => addr.to_owned(),
+    }
+}
+
 /// The message for a device command given no link: the ports found and
 /// the flags that choose one.
 #[must_use]
@@ -354,6 +531,10 @@ pub fn no_link_message(found: &[ports::PortInfo]) -> String {
     m.push_str("  --sim           the digital twin, in-process (`rover demo` shows it driving)\n");
     m.push_str(
         "  --server URL    the board of a `rover serve` hub (token: --token or ROVER_TOKEN)\n",
+    );
+    m.push_str(
+        "A default link comes from ROVER_PORT or ROVER_TCP, or port/tcp in the configuration \
+         file (`rover link` shows where it looks).\n",
     );
     m.push_str("`rover ports` lists serial ports with their USB details.");
     m

@@ -11,15 +11,15 @@
 //! The grammar ([`GRAMMAR`] is the same text, for `--help`):
 //!
 //! ```text
-//! throttle M=PCT[@DURATION] ...   motors M 1..=4, PCT -100..=100 (a trailing % is allowed)
+//! throttle M=PCT[@DURATION] ...   motors M 1 to 4, PCT -100 to 100 (a trailing % is allowed)
 //! kill                            stop every motor (0x0007)
 //! reset                           system reset (0x0015)
 //! nop                             no operation, polls the sensors (0x0016)
 //! telemetry on|off                (0x0019)
 //! peripheral modi on|off          (0x000D)
-//! dead-zones LX LY RX RY          each 0..=65535 (0x0017)
-//! csa-gains G1 G2 G3 G4           each a code 0..=3 or a gain in V/A (0x0018)
-//! raw ID [MAILBOX-HEX ...]        any id, 0x0000..=0xFFFF or decimal; up to 20 mailbox bytes
+//! dead-zones LX LY RX RY          each 0 to 65535 (0x0017)
+//! csa-gains G1 G2 G3 G4           each a code 0 to 3 or a gain in V/A (0x0018)
+//! raw ID [MAILBOX-HEX ...]        any id, 0x0000 to 0xFFFF or decimal; up to 20 mailbox bytes
 //! ```
 //!
 //! **Which throttle command.** The set of motors named picks the command:
@@ -29,7 +29,7 @@
 //! named motor without a duration runs until changed (timeout 0), a motor
 //! not named is left as it is (timeout -1, per D8). A duration is a number
 //! with a unit, `ms`, `s` or `min`, fractions allowed (`1.5s`), and must
-//! come to a whole number of milliseconds in 1..=2147483647.
+//! come to a whole number of milliseconds in 1 to 2147483647.
 //!
 //! **CSA gains.** A bare integer is a gain *code* (0 = 0.25 V/A, 1 = 0.5,
 //! 2 = 1.0, 3 = 2.0 V/A). A value with a decimal point or the unit `V/A` is a
@@ -51,7 +51,7 @@
 //! assert_eq!(req.frame().to_bytes()[26], 0x09);
 //!
 //! let err = parse(&["throttle", "1=101"]).unwrap_err();
-//! assert!(err.to_string().contains("-100..=100"));
+//! assert!(err.to_string().contains("-100 to 100"));
 //! ```
 
 use std::fmt;
@@ -66,14 +66,14 @@ use args::{csa_gains, dead_zones, no_args, peripheral, raw, telemetry, throttle}
 /// The grammar of the vocabulary, for help texts.
 pub const GRAMMAR: &str = "\
 COMMAND vocabulary:
-  throttle M=PCT[@DURATION] ...   motors M 1..=4, PCT -100..=100
+  throttle M=PCT[@DURATION] ...   motors M 1 to 4, PCT -100 to 100
   kill                            stop every motor (0x0007)
   reset                           system reset (0x0015)
   nop                             no operation, polls the sensors (0x0016)
   telemetry on|off                sensor data in responses (0x0019)
   peripheral modi on|off          enable the MODI/TOF module (0x000D)
-  dead-zones LX LY RX RY          stick dead zones, each 0..=65535 (0x0017)
-  csa-gains G1 G2 G3 G4           code 0..=3, or gain 0.25|0.5|1.0|2.0 V/A (0x0018)
+  dead-zones LX LY RX RY          stick dead zones, each 0 to 65535 (0x0017)
+  csa-gains G1 G2 G3 G4           code 0 to 3, or gain 0.25|0.5|1.0|2.0 V/A (0x0018)
   raw ID [MAILBOX-HEX ...]        any id (0x.. or decimal), up to 20 mailbox bytes
 
 Throttle: motors {1} {2} {1,2} {3} {4} {3,4} {1,2,3,4} give 0x0003, 0x0004,
@@ -180,7 +180,7 @@ impl fmt::Display for VocabError {
         match self {
             VocabError::Empty => write!(f, "no command given (one of: {})", WORDS.join(", ")),
             VocabError::UnknownWord { word, suggestion } => {
-                write!(f, "unknown command '{word}'")?;
+                write!(f, "unknown command '{}'", crate::errors::clip(word))?;
                 if let Some(s) = suggestion {
                     write!(f, " (did you mean '{s}'?)")?;
                 }
@@ -201,7 +201,8 @@ impl fmt::Display for VocabError {
                 allowed,
             } => write!(
                 f,
-                "invalid argument '{arg}' for {command}: {problem} (allowed: {allowed})"
+                "invalid argument '{}' for {command}: {problem} (allowed: {allowed})",
+                crate::errors::clip(arg)
             ),
         }
     }
@@ -233,12 +234,12 @@ impl CommandWords {
     }
 }
 
-const THROTTLE_USAGE: &str = "throttle M=PCT[@DURATION] ... (motors 1..=4, at least one)";
-const THROTTLE_ALLOWED: &str = "M=PCT or M=PCT@DURATION, M 1..=4, PCT -100..=100";
+const THROTTLE_USAGE: &str = "throttle M=PCT[@DURATION] ... (motors 1 to 4, at least one)";
+const THROTTLE_ALLOWED: &str = "M=PCT or M=PCT@DURATION, M 1 to 4, PCT -100 to 100";
 const DURATION_ALLOWED: &str =
-    "a number with unit ms, s or min, a whole number of ms in 1..=2147483647";
+    "a number with unit ms, s or min, a whole number of ms in 1 to 2147483647";
 const GAIN_ALLOWED: &str =
-    "code 0..=3, or gain 0.25, 0.5, 1.0 or 2.0 V/A written with a decimal point or V/A";
+    "code 0 to 3, or gain 0.25, 0.5, 1.0 or 2.0 V/A written with a decimal point or V/A";
 
 /// Parses the words of a command.
 ///
@@ -284,8 +285,24 @@ pub fn parse_duration(text: &str) -> Result<Millis, String> {
     } else if let Some(n) = lower.strip_suffix('s') {
         (n, 1000)
     } else {
-        return Err(format!("duration '{text}' has no unit (ms, s or min)"));
+        let text = crate::errors::clip(text);
+        let unit: String = lower
+            .chars()
+            .rev()
+            .take_while(char::is_ascii_alphabetic)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect();
+        if unit.is_empty() {
+            return Err(format!("duration '{text}' has no unit (ms, s or min)"));
+        }
+        return Err(format!(
+            "duration '{text}' has an unknown unit '{}' (units: ms, s, min)",
+            crate::errors::clip(&unit)
+        ));
     };
+    let text = crate::errors::clip(text);
     let (int, frac) = number.split_once('.').unwrap_or((number, ""));
     let digits_ok = |s: &str| s.bytes().all(|b| b.is_ascii_digit());
     if (int.is_empty() && frac.is_empty()) || !digits_ok(int) || !digits_ok(frac) {
@@ -528,15 +545,15 @@ mod tests {
         // (words, argument named in the error, text the message must hold)
         let cases: &[(&str, &str, &str)] = &[
             ("throttle", "throttle", "usage: throttle M=PCT"),
-            ("throttle 1=101", "'1=101'", "-100..=100"),
-            ("throttle 1=-101", "'1=-101'", "-100..=100"),
+            ("throttle 1=101", "'1=101'", "-100 to 100"),
+            ("throttle 1=-101", "'1=-101'", "-100 to 100"),
             (
                 "throttle 1=1000000000000000000000",
                 "'1=1000000000000000000000'",
                 "out of range",
             ),
             ("throttle 5=10", "'5=10'", "no motor 5"),
-            ("throttle 0=10", "'0=10'", "motors 1..=4"),
+            ("throttle 0=10", "'0=10'", "motors 1 to 4"),
             ("throttle x=10", "'x=10'", "motor 'x' is not a number"),
             ("throttle 1", "'1'", "expected M=PCT"),
             ("throttle 1=", "'1='", "not a whole number"),
@@ -585,8 +602,8 @@ mod tests {
                 "usage: peripheral modi on|off",
             ),
             ("dead-zones 1 2 3", "dead-zones", "got 3"),
-            ("dead-zones 1 2 3 65536", "'65536'", "0..=65535"),
-            ("dead-zones -1 2 3 4", "'-1'", "0..=65535"),
+            ("dead-zones 1 2 3 65536", "'65536'", "0 to 65535"),
+            ("dead-zones -1 2 3 4", "'-1'", "0 to 65535"),
             (
                 "dead-zones 1 x 3 4",
                 "'x'",
@@ -606,7 +623,7 @@ mod tests {
             ("csa-gains 0 1 2 1.2.3", "'1.2.3'", "not a number"),
             ("csa-gains -1 1 2 3", "'-1'", "motor 1"),
             ("raw", "raw", "usage: raw ID"),
-            ("raw 0x10000", "'0x10000'", "0x0000..=0xFFFF"),
+            ("raw 0x10000", "'0x10000'", "0x0000 to 0xFFFF"),
             ("raw 65536", "'65536'", "out of range"),
             ("raw zz", "'zz'", "not a number"),
             ("raw 5 0x5", "'0x5'", "odd number of hex digits"),

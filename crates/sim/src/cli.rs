@@ -99,7 +99,7 @@ pub struct SimArgs {
     #[arg(long, value_name = "VOLTS", default_value_t = PlantConfig::NOMINAL_BATTERY_V, value_parser = parse_battery)]
     pub battery: f64,
 
-    /// Drive from a game controller attached to this machine
+    /// Connect the twin's virtual game controller (Central role), its sticks moved from this terminal's keys: w/s left Y, i/k right Y, space centres (no real controller is read)
     #[arg(long)]
     pub gamepad: bool,
 }

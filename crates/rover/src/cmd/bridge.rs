@@ -141,7 +141,7 @@ fn throttle_field(v: &Value, name: &str) -> Result<Throttle, String> {
         .and_then(Value::as_f64)
         .ok_or_else(|| format!("`{name}` is missing or not a number"))?;
     if !(-100.0..=100.0).contains(&x) {
-        return Err(format!("`{name}` {x} is out of range -100..=100"));
+        return Err(format!("`{name}` {x} is out of range -100 to 100"));
     }
     // In range and rounded: the conversion is exact.
     #[allow(clippy::cast_possible_truncation)]

@@ -60,7 +60,7 @@ pub struct DemoArgs {
 pub fn parse_speed(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(x) if (0.1..=50.0).contains(&x) => Ok(x),
-        _ => Err(format!("'{text}' is not a speed factor in 0.1..=50")),
+        _ => Err(format!("'{text}' is not a speed factor in 0.1 to 50")),
     }
 }
 

@@ -41,6 +41,8 @@ struct DeviceRefusal {
     ok: bool,
     error: String,
     hint: Option<&'static str>,
+    kind: &'static str,
+    exit_code: u8,
 }
 
 /// The device commands of `rover`, one per word of the vocabulary.
@@ -53,20 +55,25 @@ pub enum DeviceCommand {
     )]
     Throttle(Words),
     /// Stop every motor (0x0007)
+    #[command(after_help = vocab::GRAMMAR)]
     Kill(Words),
     /// Turn sensor data in the board's answers on or off: `telemetry on|off`
+    #[command(after_help = vocab::GRAMMAR)]
     Telemetry(Words),
     /// Enable or disable the MODI (TOF) module: `peripheral modi on|off`; the board resets
+    #[command(after_help = vocab::GRAMMAR)]
     Peripheral(Words),
     /// Set the game-controller stick dead zones: `dead-zones LX LY RX RY`
-    #[command(name = "dead-zones")]
+    #[command(name = "dead-zones", after_help = vocab::GRAMMAR)]
     DeadZones(Words),
     /// Set the current-sense gains: `csa-gains G1 G2 G3 G4`; the board resets
     #[command(name = "csa-gains", after_help = vocab::GRAMMAR)]
     CsaGains(Words),
     /// Reset the board (0x0015); it reboots 1 s after answering
+    #[command(after_help = vocab::GRAMMAR)]
     Reset(Words),
     /// Do nothing (0x0016); the answer carries the sensors when telemetry is on
+    #[command(after_help = vocab::GRAMMAR)]
     Nop(Words),
     /// Send any command id with raw mailbox bytes: `raw ID [HEX ...]`
     #[command(after_help = vocab::GRAMMAR)]
@@ -131,6 +138,11 @@ pub fn send(req: &Request, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
                 reply_text(req, &reply)
             };
             con.print(&text);
+            if link.sim && !json {
+                if let Some(what) = lost_with_the_twin(req) {
+                    con.note(&sim_note(what));
+                }
+            }
             Exit::Success
         }
         Err(e) => {
@@ -145,13 +157,43 @@ pub fn send(req: &Request, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
                         ok: false,
                         error: e.to_string(),
                         hint: e.hint(),
+                        kind: "device",
+                        exit_code: Exit::Invalid.code(),
                     };
                     con.print(&format!("{}\n", crate::output::to_json(&v)));
+                    con.json_told();
                 }
             }
             con.fail(&Failure::Sdk(e))
         }
     }
+}
+
+/// What a command changes that the one-command twin of `--sim` throws
+/// away when the command ends, if anything.
+#[must_use]
+pub fn lost_with_the_twin(req: &Request) -> Option<&'static str> {
+    use roverhat_protocol::CommandId as Id;
+    match req.command_id() {
+        Id::ControlTelemetry if req.frame().mailbox.first() == Some(&1) => {
+            Some("telemetry is on")
+        }
+        Id::SetPeripheralState => Some("the MODI setting is stored"),
+        Id::SetCsaGains => Some("the CSA gains are stored"),
+        Id::SetDeadZones => Some("the dead zones are stored"),
+        _ => None,
+    }
+}
+
+/// The note printed once after a `--sim` command whose effect ends with
+/// its twin.
+#[must_use]
+pub fn sim_note(what: &str) -> String {
+    format!(
+        "note: {what} only on the in-process twin of --sim, which lives for this one command: \
+         the next `rover --sim` starts a fresh board. For a twin that lasts, run \
+         `rover sim --pty-link ./rover.pty` in another terminal and use `rover --port ./rover.pty ...`\n"
+    )
 }
 
 /// Sends a request, typed or raw.

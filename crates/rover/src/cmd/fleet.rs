@@ -714,7 +714,7 @@ fn drive(
     for (side, v) in [("LEFT", left), ("RIGHT", right)] {
         if !(-100..=100).contains(&v) {
             return con.fail(&Failure::Usage(format!(
-                "{side} {v} is out of range -100..=100"
+                "{side} {v} is out of range -100 to 100"
             )));
         }
     }

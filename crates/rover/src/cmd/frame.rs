@@ -55,8 +55,9 @@ pub struct EncodeArgs {
 #[derive(Debug, Clone, Args)]
 pub struct DecodeArgs {
     /// The frame's bytes: `0xEF 0xBE ...`, `EF BE ...` or `EFBEADDE...`,
-    /// in one or many arguments; commas are allowed.
-    #[arg(value_name = "HEX", required = true, num_args = 1..)]
+    /// in one or many arguments; commas are allowed. `-` or nothing reads
+    /// them from stdin (`rover frame encode kill | rover frame decode`).
+    #[arg(value_name = "HEX", num_args = 0..)]
     pub hex: Vec<String>,
 }
 
@@ -65,8 +66,36 @@ pub struct DecodeArgs {
 pub fn run(cmd: &FrameCommand, json: bool) -> Report {
     match cmd {
         FrameCommand::Encode(args) => encode(args, json),
+        FrameCommand::Decode(args) if args.hex.is_empty() || args.hex == ["-"] => {
+            match read_stdin() {
+                Ok(words) => decode(&words, json),
+                Err(m) => Report::usage(&m),
+            }
+        }
         FrameCommand::Decode(args) => decode(&args.hex, json),
     }
+}
+
+/// The most stdin `frame decode` reads: far more than any frame written in hex.
+const STDIN_LIMIT: u64 = 64 * 1024;
+
+/// The words of a frame piped in on stdin.
+fn read_stdin() -> Result<Vec<String>, String> {
+    use std::io::{IsTerminal, Read};
+    let stdin = std::io::stdin();
+    if stdin.is_terminal() {
+        return Err(String::from(
+            "give the frame's bytes in hex (e.g. `rover frame decode EF BE AD DE ...`), or pipe \
+             them in: `rover frame encode kill | rover frame decode`",
+        ));
+    }
+    let mut text = String::new();
+    stdin
+        .lock()
+        .take(STDIN_LIMIT)
+        .read_to_string(&mut text)
+        .map_err(|e| format!("cannot read the frame from stdin: {e}"))?;
+    Ok(text.split_whitespace().map(str::to_owned).collect())
 }
 
 /// `rover frame encode`: the frame of the command, or a usage error.
@@ -202,7 +231,7 @@ fn decode_bytes(bytes: &[u8]) -> Decoded {
     if received != computed {
         return Decoded::failed(
             format!(
-                "bad CRC: the frame carries 0x{received:02X} but its bytes 4..={} give 0x{computed:02X}; a receiver drops it (D1, D3)",
+                "bad CRC: the frame carries 0x{received:02X} but its bytes 4 to {} give 0x{computed:02X}; a receiver drops it (D1, D3)",
                 bytes.len() - 2
             ),
             base,
@@ -270,7 +299,7 @@ fn command_report(frame: &CommandFrame, header: String, mut json: Map<String, Va
         line(
             &mut text,
             "unused mailbox bytes",
-            &format!("{used}..=19 are not all zero (ignored on receipt, D2)"),
+            &format!("{used} to 19 are not all zero (ignored on receipt, D2)"),
         );
     }
 
@@ -279,7 +308,9 @@ fn command_report(frame: &CommandFrame, header: String, mut json: Map<String, Va
         Err(Error::UnknownCommand(raw)) => Some(format!(
             "unknown command id 0x{raw:04X}; the board answers INV_CMD (D5)"
         )),
-        Err(e) => Some(format!("{e}; the board answers INV_PARAM (D6)")),
+        Err(e) => Some(crate::errors::tidy(&format!(
+            "{e}; the board answers INV_PARAM (D6)"
+        ))),
     };
     json.insert("valid".into(), error.is_none().into());
     if let Some(e) = &error {
@@ -317,7 +348,7 @@ fn byte(mb: &Mailbox, i: usize) -> u8 {
     mb.get(i).copied().unwrap_or(0)
 }
 
-const THROTTLE_RANGE: &str = "-100..=100 %";
+const THROTTLE_RANGE: &str = "-100 to 100 %";
 
 fn throttle_param(mb: &Mailbox, at: usize, motor: Motor) -> Param {
     let v = i8::from_le_bytes([byte(mb, at)]);
@@ -400,7 +431,7 @@ fn command_params(id: CommandId, mb: &Mailbox) -> Vec<Param> {
                             format!("motor{n}_csa_full_scale_a"),
                             f32_value(g.full_scale_amps()),
                         ),
-                    Err(_) => p.invalid_unless(false, "code 0..=3"),
+                    Err(_) => p.invalid_unless(false, "code 0 to 3"),
                 }
             })
             .collect(),
@@ -468,7 +499,7 @@ fn finite_params(mb: &Mailbox, m: Motor) -> Vec<Param> {
         .key(format!("motor{n}_mode"), mode)
         .invalid_unless(
             raw >= -1,
-            "-1 (unchanged), 0 (indefinitely) or 1..=2147483647 ms",
+            "-1 (unchanged), 0 (indefinitely) or 1 to 2147483647 ms",
         );
     vec![throttle, timeout]
 }

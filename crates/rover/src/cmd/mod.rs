@@ -21,6 +21,7 @@ pub mod ports;
 pub mod record;
 pub mod replay;
 pub mod serve;
+pub mod shellgen;
 pub mod sim;
 pub mod sim_record;
 pub mod simfleet;

@@ -113,7 +113,7 @@ impl BrokerUrl {
             None => default_port,
             Some(p) => match p.parse::<u16>() {
                 Ok(n) if n > 0 => n,
-                _ => return Err(format!("`{p}` in `{text}` is not a TCP port (1..=65535)")),
+                _ => return Err(format!("`{p}` in `{text}` is not a TCP port (1 to 65535)")),
             },
         };
         Ok(BrokerUrl {

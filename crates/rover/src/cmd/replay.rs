@@ -43,7 +43,7 @@ pub fn parse_speed(text: &str) -> Result<Speed, String> {
     match text.parse::<f64>() {
         Ok(x) if (0.01..=1000.0).contains(&x) => Ok(Speed::Factor(x)),
         _ => Err(format!(
-            "'{text}' is not a speed: give max, or a factor in 0.01..=1000 (1 is the recorded pace)"
+            "'{text}' is not a speed: give max, or a factor in 0.01 to 1000 (1 is the recorded pace)"
         )),
     }
 }
@@ -60,7 +60,7 @@ pub struct ReplayArgs {
     pub speed: Speed,
 
     /// Output format [default: table, or json with --json]
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, ignore_case = true)]
     pub format: Option<Format>,
 }
 

@@ -112,6 +112,34 @@ pub fn serve(args: &SimPassthrough, link: &LinkArgs, con: &mut Console<'_>) -> E
              --port names a port to talk to",
         )));
     }
+    let mut foreign = Vec::new();
+    if link.sim {
+        foreign.push("--sim");
+    }
+    if link.server.is_some() {
+        foreign.push("--server");
+    }
+    if link.timeout.is_some() {
+        foreign.push("--timeout");
+    }
+    if link.token.is_some() {
+        foreign.push("--token");
+    }
+    #[cfg(not(feature = "ble"))]
+    if link.ble_unbuilt.is_some() {
+        foreign.push("--ble");
+    }
+    #[cfg(feature = "ble")]
+    if link.ble.is_some() {
+        foreign.push("--ble");
+    }
+    if !foreign.is_empty() {
+        return con.fail(&Failure::Usage(format!(
+            "rover sim serves the twin (on --pty-link PATH or --tcp ADDR) and opens no link; \
+             drop {}",
+            foreign.join(" and ")
+        )));
+    }
     let (record, rest) = match crate::cmd::sim_record::take_record_flag(&args.args) {
         Ok(x) => x,
         Err(f) => return con.fail(&f),
@@ -133,6 +161,11 @@ pub fn serve(args: &SimPassthrough, link: &LinkArgs, con: &mut Console<'_>) -> E
             };
         }
     };
+    // Options that do not fit together (a start pose outside the arena)
+    // are a usage error, found before anything is served.
+    if let Err(e) = sim.plant_config() {
+        return con.fail(&Failure::Usage(e.to_string()));
+    }
     if let Some(path) = &record {
         return crate::cmd::sim_record::serve(&sim, path, con);
     }

@@ -129,6 +129,7 @@ pub fn run(args: &TeleopArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
     if let Err(f) = session.begin() {
         return con.fail(&f);
     }
+    let mut bad_lines: Vec<String> = Vec::new();
     let (ended, finish) = if args.keys_from_stdin {
         let mut input = ScriptInput::stdin();
         let mut printer = Printer::new(json);
@@ -136,6 +137,7 @@ pub fn run(args: &TeleopArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
             let flow = session.turn(&mut input, crate::drive::FRAME);
             for w in input.take_warnings() {
                 con.note(&format!("warning: {w}\n"));
+                bad_lines.push(w);
             }
             printer.print(&session.take_log(), con);
             match flow {
@@ -193,7 +195,17 @@ pub fn run(args: &TeleopArgs, link: &LinkArgs, json: bool, con: &mut Console<'_>
     }
     match (ended, finish) {
         (Err(f), _) | (Ok(_), Err(f)) => con.fail(&f),
-        (Ok(_), Ok(())) => Exit::Success,
+        (Ok(_), Ok(())) => match bad_lines.first() {
+            // The script ran with its good lines; its bad ones fail it.
+            Some(first) => {
+                con.note(&format!(
+                    "error: the key script has {} line(s) that are not keys, skipped; the first is {first}\n",
+                    bad_lines.len()
+                ));
+                Exit::Invalid
+            }
+            None => Exit::Success,
+        },
     }
 }
 

@@ -47,7 +47,7 @@ pub enum Format {
 #[derive(Debug, Clone, Args)]
 pub struct WatchArgs {
     /// Output format [default: table, or json with --json]
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, ignore_case = true)]
     pub format: Option<Format>,
 
     /// Polls per second over UART (BLE notifies at its own 1 Hz)
@@ -71,7 +71,7 @@ pub fn parse_rate(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(hz) if (0.1..=1000.0).contains(&hz) => Ok(hz),
         _ => Err(format!(
-            "'{text}' is not a rate in 0.1..=1000 Hz (the wire limit at 115200 baud is about 174 Hz, D23)"
+            "'{text}' is not a rate in 0.1 to 1000 Hz (the wire limit at 115200 baud is about 174 Hz, D23)"
         )),
     }
 }
@@ -228,6 +228,8 @@ fn stream(
         }
     }
     let mut seq = 0u64;
+    // The first and the last reading: n readings span n - 1 intervals.
+    let mut span = Spanned::default();
     let mut telemetry = rover.telemetry(period)?;
     let result = loop {
         if args.count.is_some_and(|n| seq >= n)
@@ -244,6 +246,7 @@ fn stream(
         if interrupt::requested() {
             break Ok(seq);
         }
+        span.add(reading.at);
         let t = reading.at.saturating_duration_since(start);
         let line = match format {
             Format::Json => format!("{}\n", json_row(seq, t, &reading)),
@@ -264,8 +267,7 @@ fn stream(
     if let Ok(n) = &result {
         if format == Format::Table || tty {
             let secs = elapsed.as_secs_f64();
-            #[allow(clippy::cast_precision_loss)]
-            let hz = if secs > 0.0 { *n as f64 / secs } else { 0.0 };
+            let hz = span.rate(*n);
             con.note(&format!(
                 "{n} readings in {secs:.2} s ({hz:.1} per second) on {}\n",
                 rover.link_name()
@@ -273,6 +275,31 @@ fn stream(
         }
     }
     result
+}
+
+/// The instants of the first and the last reading, for the rate.
+#[derive(Debug, Default)]
+struct Spanned(Option<(Instant, Instant)>);
+
+impl Spanned {
+    fn add(&mut self, at: Instant) {
+        let first = self.0.map_or(at, |(first, _)| first);
+        self.0 = Some((first, at));
+    }
+
+    /// Readings a second: `n` readings are `n - 1` intervals between the
+    /// first and the last.
+    fn rate(&self, n: u64) -> f64 {
+        let secs = self
+            .0
+            .map_or(0.0, |(first, last)| last.saturating_duration_since(first).as_secs_f64());
+        #[allow(clippy::cast_precision_loss)]
+        if n >= 2 && secs > 0.0 {
+            (n - 1) as f64 / secs
+        } else {
+            0.0
+        }
+    }
 }
 
 #[cfg(test)]
@@ -316,6 +343,18 @@ mod tests {
         assert_eq!(j["t_s"].to_string(), "1.5");
         assert_eq!(j["source"], "uart");
         assert_eq!(j["sensors"]["tof_mm"], 301);
+    }
+
+    #[test]
+    fn the_rate_counts_intervals_between_readings() {
+        let t0 = Instant::now();
+        let mut span = Spanned::default();
+        for i in 0..11 {
+            span.add(t0 + Duration::from_millis(100 * i));
+        }
+        // 11 readings 100 ms apart: 10 intervals in 1 s.
+        assert!((span.rate(11) - 10.0).abs() < 1e-9, "{}", span.rate(11));
+        assert!(Spanned::default().rate(0).abs() < f64::EPSILON);
     }
 
     #[test]

@@ -63,7 +63,7 @@ pub(super) fn throttle(args: &[&str]) -> Result<Command, VocabError> {
                 "throttle",
                 arg,
                 format!("motor {} is named twice", motor.number()),
-                "each motor 1..=4 at most once",
+                "each motor 1 to 4 at most once",
             ));
         }
         any_duration |= duration.is_some();
@@ -115,8 +115,8 @@ fn throttle_arg(arg: &str) -> Result<(Motor, Throttle, Option<Millis>), VocabErr
         invalid(
             "throttle",
             arg,
-            format!("motor '{motor}' is not a number"),
-            "motors 1..=4",
+            format!("motor '{}' is not a number", crate::errors::clip(motor)),
+            "motors 1 to 4",
         )
     })?;
     let motor = Motor::from_number(number).map_err(|_| {
@@ -124,7 +124,7 @@ fn throttle_arg(arg: &str) -> Result<(Motor, Throttle, Option<Millis>), VocabErr
             "throttle",
             arg,
             format!("there is no motor {number}"),
-            "motors 1..=4",
+            "motors 1 to 4",
         )
     })?;
     let (pct, duration) = match rest.split_once('@') {
@@ -142,8 +142,8 @@ fn throttle_arg(arg: &str) -> Result<(Motor, Throttle, Option<Millis>), VocabErr
         invalid(
             "throttle",
             arg,
-            format!("motor {} throttle '{pct}' {problem}", motor.number()),
-            "-100..=100 %",
+            format!("motor {} throttle '{}' {problem}", motor.number(), crate::errors::clip(pct)),
+            "-100 to 100 %",
         )
     })?;
     let throttle = Throttle::new(value).map_err(|_| {
@@ -151,7 +151,7 @@ fn throttle_arg(arg: &str) -> Result<(Motor, Throttle, Option<Millis>), VocabErr
             "throttle",
             arg,
             format!("motor {} throttle {value} is out of range", motor.number()),
-            "-100..=100 %",
+            "-100 to 100 %",
         )
     })?;
     let duration = match duration {
@@ -230,7 +230,7 @@ pub(super) fn dead_zones(args: &[&str]) -> Result<Command, VocabError> {
     let &[lx, ly, rx, ry] = args else {
         return Err(VocabError::Arity {
             command: "dead-zones",
-            usage: "dead-zones LX LY RX RY (each 0..=65535)",
+            usage: "dead-zones LX LY RX RY (each 0 to 65535)",
             got: args.len(),
         });
     };
@@ -243,7 +243,7 @@ pub(super) fn dead_zones(args: &[&str]) -> Result<Command, VocabError> {
             Err(true) => format!("{name} dead zone is out of range"),
             Err(false) => format!("{name} dead zone is not a whole number"),
         };
-        Err(invalid("dead-zones", arg, problem, "0..=65535"))
+        Err(invalid("dead-zones", arg, problem, "0 to 65535"))
     };
     Ok(Command::SetDeadZones(DeadZones {
         left_x: one(lx, "left stick X")?,
@@ -291,7 +291,7 @@ pub(super) fn csa_gains(args: &[&str]) -> Result<Command, VocabError> {
     let &[a, b, c, d] = args else {
         return Err(VocabError::Arity {
             command: "csa-gains",
-            usage: "csa-gains G1 G2 G3 G4 (code 0..=3 or gain in V/A)",
+            usage: "csa-gains G1 G2 G3 G4 (code 0 to 3 or gain in V/A)",
             got: args.len(),
         });
     };
@@ -317,7 +317,7 @@ pub(super) fn raw(args: &[&str]) -> Result<CommandFrame, VocabError> {
                 "raw",
                 id,
                 format!("command id {v} is out of range"),
-                "0x0000..=0xFFFF (or 0..=65535)",
+                "0x0000 to 0xFFFF (or 0 to 65535)",
             )
         })?,
         Err(_) => {
@@ -325,7 +325,7 @@ pub(super) fn raw(args: &[&str]) -> Result<CommandFrame, VocabError> {
                 "raw",
                 id,
                 "command id is not a number",
-                "0x0000..=0xFFFF (or 0..=65535)",
+                "0x0000 to 0xFFFF (or 0 to 65535)",
             ))
         }
     };

@@ -469,7 +469,7 @@ fn decode_refused_frames() {
     let (out, _, code) = run(&["frame", "decode", frame.trim_end()]);
     assert_eq!(code, 0);
     assert!(
-        out.contains("unused mailbox bytes    0..=19 are not all zero"),
+        out.contains("unused mailbox bytes    0 to 19 are not all zero"),
         "{out}"
     );
 }
@@ -486,7 +486,7 @@ fn decode_damaged_frames() {
         (
             "bad_crc",
             bad_crc,
-            "bad CRC: the frame carries 0xAC but its bytes 4..=25 give 0xAB",
+            "bad CRC: the frame carries 0xAC but its bytes 4 to 25 give 0xAB",
         ),
         (
             "bad_preamble",
@@ -526,7 +526,7 @@ fn decode_damaged_frames() {
     r[38] ^= 0xFF;
     let (_, err, code) = run(&["frame", "decode", &guide_notation(&r)]);
     assert_eq!(code, 1);
-    assert!(err.contains("bytes 4..=37"), "{err}");
+    assert!(err.contains("bytes 4 to 37"), "{err}");
 }
 
 /// Bad vocabulary: the argument and its range on stderr, exit 2, empty
@@ -534,8 +534,8 @@ fn decode_damaged_frames() {
 #[test]
 fn encode_usage_errors() {
     let cases: &[(&str, &str)] = &[
-        ("throttle 1=101", "invalid argument '1=101' for throttle: motor 1 throttle 101 is out of range (allowed: -100..=100 %)"),
-        ("throttle 5=1", "there is no motor 5 (allowed: motors 1..=4)"),
+        ("throttle 1=101", "invalid argument '1=101' for throttle: motor 1 throttle 101 is out of range (allowed: -100 to 100 %)"),
+        ("throttle 5=1", "there is no motor 5 (allowed: motors 1 to 4)"),
         ("throttle 1=1 1=2", "motor 1 is named twice"),
         ("throttle 2=100@5", "duration '5' has no unit"),
         ("throttle 2=100@0s", "duration is zero"),
@@ -543,12 +543,12 @@ fn encode_usage_errors() {
         ("throttle", "usage: throttle M=PCT"),
         ("telemetry maybe", "invalid argument 'maybe' for telemetry"),
         ("peripheral gps on", "invalid argument 'gps' for peripheral"),
-        ("dead-zones 1 2 3 65536", "invalid argument '65536' for dead-zones: right stick Y dead zone 65536 is out of range (allowed: 0..=65535)"),
+        ("dead-zones 1 2 3 65536", "invalid argument '65536' for dead-zones: right stick Y dead zone 65536 is out of range (allowed: 0 to 65535)"),
         ("dead-zones 1 2 3", "wrong number of arguments for dead-zones: got 3"),
         ("dead-zones -1 2 3 4", "invalid argument '-1' for dead-zones"),
         ("csa-gains 0 1 2 4", "motor 4 gain code 4 is out of range"),
         ("csa-gains 0 1 2 3.0", "motor 4 has no gain of 3.0 V/A"),
-        ("raw 0x10000", "command id 65536 is out of range (allowed: 0x0000..=0xFFFF"),
+        ("raw 0x10000", "command id 65536 is out of range (allowed: 0x0000 to 0xFFFF"),
         ("raw 1 0x5", "'0x5' has an odd number of hex digits"),
         ("raw 1 000102030405060708090A0B0C0D0E0F1011121314", "mailbox has 21 bytes (allowed: up to 20 bytes"),
         ("kill 1", "wrong number of arguments for kill"),

@@ -322,7 +322,7 @@ fn telemetry_commands_and_the_last_will() {
     );
     let r = sub.wait("roverhat/r1/reply", 5 * SEC, |v| v["id"] == "c2");
     assert_eq!(r["kind"], "usage", "{r}");
-    assert!(r["error"].as_str().unwrap().contains("-100..=100"), "{r}");
+    assert!(r["error"].as_str().unwrap().contains("-100 to 100"), "{r}");
     publish(
         &broker,
         "roverhat/r1/command",

@@ -257,7 +257,7 @@ async fn commands_of_the_vocabulary_and_their_errors() {
         json(&body)["error"]
             .as_str()
             .unwrap()
-            .contains("-100..=100"),
+            .contains("-100 to 100"),
         "{body}"
     );
     let (status, _, body) = call(&router, command("trottle 1=5")).await;

@@ -245,7 +245,7 @@ fn watch_ping_and_errors_over_the_simulators_pseudo_terminal() {
     assert!(err.contains("INV_CMD"), "{err}");
     let (out, err, code) = run(&["--port", &link_s, "throttle", "1=101"]);
     assert_eq!((code, out.as_str()), (2, ""), "{err}");
-    assert!(err.contains("-100..=100"), "{err}");
+    assert!(err.contains("-100 to 100"), "{err}");
     let (_, err, code) = run(&["--port", &link_s, "throttle", "1=40@2s"]);
     assert_eq!(code, 0, "{err}");
 }

@@ -38,9 +38,9 @@ impl StreamLink {
         stats.stale_bytes += self.acc.pending() as u64;
         self.acc.clear();
         stats.stale_bytes += self.transport.discard_input().map_err(io)? as u64;
-        self.transport
-            .write_all(&CommandFrame::new(id, *mailbox).to_bytes())
-            .map_err(io)?;
+        let frame = CommandFrame::new(id, *mailbox).to_bytes();
+        self.transport.write_all(&frame).map_err(io)?;
+        tracing::trace!(bytes = %Hex(&frame), "wrote");
         loop {
             let n = self.transport.read(&mut self.buf, deadline).map_err(io)?;
             if n == 0 {
@@ -49,6 +49,7 @@ impl StreamLink {
             }
             let at = Instant::now();
             let mut rest = self.buf.get(..n).unwrap_or(&[]);
+            tracing::trace!(bytes = %Hex(rest), "read");
             while !rest.is_empty() {
                 match self.acc.feed(rest) {
                     Feed::Consumed => rest = &[],
@@ -71,6 +72,21 @@ impl StreamLink {
             }
             self.sync_stats(stats);
         }
+    }
+}
+
+/// Bytes in hex for the `trace` log, formatted only when it is on.
+struct Hex<'a>(&'a [u8]);
+
+impl std::fmt::Display for Hex<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (i, b) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str(" ")?;
+            }
+            write!(f, "{b:02X}")?;
+        }
+        Ok(())
     }
 }
 

@@ -132,9 +132,20 @@ impl Rover {
                 time: std::time::SystemTime::now(),
             });
         }
+        tracing::debug!(command = %id, attempt, timeout_ms = timeout.as_millis() as u64, link = %self.backend.describe(), "send");
         let got = self
             .backend
             .attempt(id, mailbox, sent + timeout, &mut self.stats);
+        match &got {
+            Ok(Some(a)) => tracing::debug!(
+                command = %id,
+                code = %a.code,
+                round_trip_us = a.at.saturating_duration_since(sent).as_micros() as u64,
+                "answer"
+            ),
+            Ok(None) => tracing::debug!(command = %id, attempt, waited_us = sent.elapsed().as_micros() as u64, "no answer"),
+            Err(e) => tracing::debug!(command = %id, error = %e, "link error"),
+        }
         if let (Some(o), Ok(answer)) = (&mut self.observer, &got) {
             o.answer(&AnswerEvent {
                 id,
