@@ -178,7 +178,14 @@ impl Decoded {
         }
     }
 
-    fn report(self, as_json: bool) -> Report {
+    fn report(mut self, as_json: bool) -> Report {
+        if self.error.is_some() {
+            // The failure's object under --json ([`crate::errors`]).
+            self.json.insert("ok".into(), false.into());
+            self.json.insert("kind".into(), "invalid".into());
+            self.json
+                .insert("exit_code".into(), crate::Exit::Invalid.code().into());
+        }
         let stdout = if as_json {
             format!("{}\n", Value::Object(self.json))
         } else {

@@ -561,11 +561,18 @@ fn encode_usage_errors() {
                 args.push("--json");
             }
             args.extend(words(vocab));
+            // Under --json the failure is one object on stdout.
+            let stdout = if json {
+                predicate::str::starts_with("{\"ok\":false,\"kind\":\"usage\",\"exit_code\":2,")
+                    .boxed()
+            } else {
+                predicate::str::is_empty().boxed()
+            };
             rover()
                 .args(&args)
                 .assert()
                 .code(2)
-                .stdout(predicate::str::is_empty())
+                .stdout(stdout)
                 .stderr(predicate::str::starts_with("error: "))
                 .stderr(predicate::str::contains(*needle));
         }
@@ -579,7 +586,6 @@ fn command_line_errors() {
         &[],
         &["frame"],
         &["frame", "encode"],
-        &["frame", "decode"],
         &["frame", "transmogrify"],
         &["frobnicate"],
         &["frame", "encode", "--bogus", "kill"],
@@ -602,7 +608,14 @@ fn command_line_errors() {
         .args(["frame", "decode", "--help"])
         .assert()
         .success()
-        .stdout(predicate::str::contains("<HEX>..."));
+        .stdout(predicate::str::contains("[HEX]..."));
+    // Without bytes, decode reads stdin: nothing there is no frame.
+    rover()
+        .args(["frame", "decode"])
+        .write_stdin("")
+        .assert()
+        .code(1)
+        .stderr(predicate::str::contains("no bytes given"));
     rover()
         .arg("--version")
         .assert()

@@ -15,6 +15,7 @@ mod common;
 mod browser;
 mod busy;
 mod cli;
+mod cli_args;
 mod device;
 mod drive;
 mod fleet;
