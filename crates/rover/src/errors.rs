@@ -57,7 +57,10 @@ pub fn clip(text: &str) -> Cow<'_, str> {
 #[must_use]
 pub fn tidy(text: &str) -> String {
     let text = text.replace("..=", " to ");
-    if !text.split_whitespace().any(|w| w.chars().count() > LONG_WORD) {
+    if !text
+        .split_whitespace()
+        .any(|w| w.chars().count() > LONG_WORD)
+    {
         return text;
     }
     let mut out = String::with_capacity(text.len().min(4096));
@@ -102,8 +105,7 @@ pub fn error_of(text: &str) -> Option<(String, Option<String>)> {
         if let Some(h) = t.strip_prefix("hint: ").or_else(|| t.strip_prefix("tip: ")) {
             hint.push(h.to_owned());
             in_message = false;
-        } else if t.is_empty() || t.starts_with("Usage:") || t.starts_with("For more information")
-        {
+        } else if t.is_empty() || t.starts_with("Usage:") || t.starts_with("For more information") {
             in_message = false;
         } else if in_message {
             message.push(t.to_owned());
@@ -168,10 +170,13 @@ mod tests {
 
     #[test]
     fn long_words_are_cut_and_ranges_spelt_out() {
-        let huge = format!("error: invalid argument '1={}' for throttle", "9".repeat(30_000));
+        let huge = format!(
+            "error: invalid argument '1={}' for throttle",
+            "9".repeat(30_000)
+        );
         let t = tidy(&huge);
         assert!(t.len() < 200, "{t}");
-        assert!(t.contains("(30002 characters)'"), "{t}");
+        assert!(t.contains("(30004 characters)'"), "{t}");
         assert_eq!(tidy("PCT -100..=100"), "PCT -100 to 100");
         assert_eq!(tidy("a short line\n"), "a short line\n");
     }

@@ -586,7 +586,11 @@ mod tests {
                 "too long",
             ),
             ("throttle 1=50@-1s", "'1=50@-1s'", "not a number"),
-            ("throttle 1=50@5h", "'1=50@5h'", "has no unit"),
+            (
+                "throttle 1=50@5h",
+                "'1=50@5h'",
+                "unknown unit 'h' (units: ms, s, min)",
+            ),
             ("throttle 1=50@.s", "'1=50@.s'", "not a number"),
             ("kill now", "kill", "got 1"),
             ("reset 1", "reset", "got 1"),

@@ -175,9 +175,7 @@ pub fn send(req: &Request, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
 pub fn lost_with_the_twin(req: &Request) -> Option<&'static str> {
     use roverhat_protocol::CommandId as Id;
     match req.command_id() {
-        Id::ControlTelemetry if req.frame().mailbox.first() == Some(&1) => {
-            Some("telemetry is on")
-        }
+        Id::ControlTelemetry if req.frame().mailbox.first() == Some(&1) => Some("telemetry is on"),
         Id::SetPeripheralState => Some("the MODI setting is stored"),
         Id::SetCsaGains => Some("the CSA gains are stored"),
         Id::SetDeadZones => Some("the dead zones are stored"),

@@ -54,7 +54,8 @@ pub struct PlotArgs {
 /// # Errors
 /// A message naming the form.
 pub fn parse_size(text: &str) -> Result<(u32, u32), String> {
-    let bad = || format!("'{text}' is not a size WxH with each side in 200 to 8000, e.g. 1600x1200");
+    let bad =
+        || format!("'{text}' is not a size WxH with each side in 200 to 8000, e.g. 1600x1200");
     let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
     let w: u32 = w.parse().map_err(|_| bad())?;
     let h: u32 = h.parse().map_err(|_| bad())?;

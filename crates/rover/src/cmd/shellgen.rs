@@ -125,7 +125,9 @@ pub fn link(link: &LinkArgs, json: bool, con: &mut Console<'_>) -> Exit {
     };
     let timeout = match (link.timeout, &choice) {
         (Some(t), _) => format!("{} ms", t.as_millis()),
-        (None, Some(LinkChoice::Tcp(_))) => String::from("adaptive (follows the measured round trip)"),
+        (None, Some(LinkChoice::Tcp(_))) => {
+            String::from("adaptive (follows the measured round trip)")
+        }
         (None, _) => format!("{} ms", roverhat::Config::default().timeout.as_millis()),
     };
     let o = &link.origin;

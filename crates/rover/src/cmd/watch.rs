@@ -290,9 +290,9 @@ impl Spanned {
     /// Readings a second: `n` readings are `n - 1` intervals between the
     /// first and the last.
     fn rate(&self, n: u64) -> f64 {
-        let secs = self
-            .0
-            .map_or(0.0, |(first, last)| last.saturating_duration_since(first).as_secs_f64());
+        let secs = self.0.map_or(0.0, |(first, last)| {
+            last.saturating_duration_since(first).as_secs_f64()
+        });
         #[allow(clippy::cast_precision_loss)]
         if n >= 2 && secs > 0.0 {
             (n - 1) as f64 / secs

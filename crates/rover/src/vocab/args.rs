@@ -142,7 +142,11 @@ fn throttle_arg(arg: &str) -> Result<(Motor, Throttle, Option<Millis>), VocabErr
         invalid(
             "throttle",
             arg,
-            format!("motor {} throttle '{}' {problem}", motor.number(), crate::errors::clip(pct)),
+            format!(
+                "motor {} throttle '{}' {problem}",
+                motor.number(),
+                crate::errors::clip(pct)
+            ),
             "-100 to 100 %",
         )
     })?;

@@ -95,12 +95,21 @@ fn a_lost_answer_may_have_been_carried_out() {
 
     let (addr, board) = silent_board();
     let (stdout, err, code) = run(&[
-        "--json", "--tcp", &addr, "--timeout", "30ms", "throttle", "1=60",
+        "--json",
+        "--tcp",
+        &addr,
+        "--timeout",
+        "30ms",
+        "throttle",
+        "1=60",
     ]);
     assert_eq!(code, 3, "{err}");
     let v = one_object(&stdout);
     assert_eq!(v["kind"], "transport");
-    assert!(v["error"].as_str().unwrap().contains("may have been carried out"));
+    assert!(v["error"]
+        .as_str()
+        .unwrap()
+        .contains("may have been carried out"));
     assert!(v["hint"].as_str().unwrap().contains("rover kill"));
     board.join().unwrap();
 }
@@ -108,18 +117,42 @@ fn a_lost_answer_may_have_been_carried_out() {
 #[test]
 fn a_timeout_shorter_than_a_round_trip_is_refused() {
     // 27 + 39 bytes at 10 bits each: 5.7 ms at 115200 baud.
-    let (_, err, code) = run(&["--port", "/nonexistent/rover-tty", "--timeout", "5ms", "nop"]);
+    let (_, err, code) = run(&[
+        "--port",
+        "/nonexistent/rover-tty",
+        "--timeout",
+        "5ms",
+        "nop",
+    ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("shorter than one round trip at 115200 baud"), "{err}");
+    assert!(
+        err.contains("shorter than one round trip at 115200 baud"),
+        "{err}"
+    );
     assert!(err.contains("at least 6 ms"), "{err}");
     // 68.75 ms at 9600 baud, over a serial-to-TCP bridge of known rate.
     let (_, err, code) = run(&[
-        "--tcp", &closed_port(), "--baud", "9600", "--timeout", "50ms", "nop",
+        "--tcp",
+        &closed_port(),
+        "--baud",
+        "9600",
+        "--timeout",
+        "50ms",
+        "nop",
     ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("at 9600 baud") && err.contains("at least 69 ms"), "{err}");
+    assert!(
+        err.contains("at 9600 baud") && err.contains("at least 69 ms"),
+        "{err}"
+    );
     // A round trip's worth is taken (the port then is missing: exit 3).
-    let (_, err, code) = run(&["--port", "/nonexistent/rover-tty", "--timeout", "6ms", "nop"]);
+    let (_, err, code) = run(&[
+        "--port",
+        "/nonexistent/rover-tty",
+        "--timeout",
+        "6ms",
+        "nop",
+    ]);
     assert_eq!(code, 3, "{err}");
     // Over TCP of unknown rate nothing is refused.
     let (_, err, code) = run(&["--tcp", &closed_port(), "--timeout", "1ms", "nop"]);
@@ -137,7 +170,11 @@ fn sim_says_once_that_its_twin_ends_with_the_command() {
         args.extend_from_slice(cmd);
         let (_, err, code) = run(&args);
         assert_eq!(code, 0, "{cmd:?}: {err}");
-        assert_eq!(err.matches("rover sim --pty-link").count(), 1, "{cmd:?}: {err}");
+        assert_eq!(
+            err.matches("rover sim --pty-link").count(),
+            1,
+            "{cmd:?}: {err}"
+        );
         assert!(err.contains("lives for this one command"), "{err}");
         // Not under --json.
         args.insert(0, "--json");
@@ -163,10 +200,18 @@ fn every_failure_under_json_is_one_object() {
         (vec!["nop", "--json", "--no-such-flag"], "usage", 2),
         (vec!["--json", "throttle", "1=150"], "usage", 2),
         (vec!["--json", "send", "throtle", "1=5"], "usage", 2),
-        (vec!["--json", "frame", "encode", "throttle", "9=1"], "usage", 2),
+        (
+            vec!["--json", "frame", "encode", "throttle", "9=1"],
+            "usage",
+            2,
+        ),
         (vec!["--json", "nop"], "usage", 2),
         (vec!["--json", "--tcp", &refused, "nop"], "transport", 3),
-        (vec!["--json", "--port", "/nonexistent/rover-tty", "kill"], "transport", 3),
+        (
+            vec!["--json", "--port", "/nonexistent/rover-tty", "kill"],
+            "transport",
+            3,
+        ),
         (vec!["--json", "frame", "decode", "EF", "BE"], "invalid", 1),
         (vec!["--json", "sim", "--start", "10,10,0"], "usage", 2),
     ];
@@ -184,7 +229,10 @@ fn every_failure_under_json_is_one_object() {
     let (stdout, _, code) = run(&["--json", "--tcp", &server.addr, "raw", "0x0042"]);
     assert_eq!(code, 1);
     let v = one_object(&stdout);
-    assert_eq!((v["kind"].as_str(), v["response"].as_str()), (Some("device"), Some("INV_CMD")));
+    assert_eq!(
+        (v["kind"].as_str(), v["response"].as_str()),
+        (Some("device"), Some("INV_CMD"))
+    );
     // Without --json stdout stays empty.
     let (stdout, _, code) = run(&["frobnicate"]);
     assert_eq!((stdout.as_str(), code), ("", 2));
@@ -214,7 +262,10 @@ fn rover_port_is_the_default_link_and_a_flag_wins() {
     let (stdout, _, _) = out(rover_in(home.path())
         .env("ROVER_PORT", "/nonexistent/rover-env-port")
         .args(["--port", "/dev/other", "link"]));
-    assert!(stdout.contains("--port /dev/other  (from the command line)"), "{stdout}");
+    assert!(
+        stdout.contains("--port /dev/other  (from the command line)"),
+        "{stdout}"
+    );
     // Both variables at once name two links.
     let (_, err, code) = out(rover_in(home.path())
         .env("ROVER_PORT", "/dev/a")
@@ -236,24 +287,45 @@ fn rover_tcp_and_the_config_file_give_the_link() {
     let dir = home.path().join("roverhat");
     std::fs::create_dir(&dir).unwrap();
     let file = dir.join("config.toml");
-    std::fs::write(&file, format!("tcp = \"{}\"\ntimeout = \"80ms\"\n", server.addr)).unwrap();
+    std::fs::write(
+        &file,
+        format!("tcp = \"{}\"\ntimeout = \"80ms\"\n", server.addr),
+    )
+    .unwrap();
     let (stdout, err, code) = out(rover_in(home.path()).arg("nop"));
     assert_eq!(code, 0, "{err}");
     assert!(stdout.contains("SUCCESS"), "{stdout}");
     let (stdout, _, _) = out(rover_in(home.path()).arg("link"));
-    assert!(stdout.contains(&format!("--tcp {}  (from {})", server.addr, file.display())), "{stdout}");
+    assert!(
+        stdout.contains(&format!("--tcp {}  (from {})", server.addr, file.display())),
+        "{stdout}"
+    );
     assert!(stdout.contains("timeout:  80 ms"), "{stdout}");
     // The environment wins over the file, a flag over both.
-    let (stdout, _, _) = out(rover_in(home.path()).env("ROVER_PORT", "/dev/x").arg("link"));
-    assert!(stdout.contains("(from the environment (ROVER_PORT))"), "{stdout}");
+    let (stdout, _, _) = out(rover_in(home.path())
+        .env("ROVER_PORT", "/dev/x")
+        .arg("link"));
+    assert!(
+        stdout.contains("(from the environment (ROVER_PORT))"),
+        "{stdout}"
+    );
     let (stdout, _, _) = out(rover_in(home.path()).args(["--sim", "--timeout", "20ms", "link"]));
-    assert!(stdout.contains("--sim  (from the command line)"), "{stdout}");
-    assert!(stdout.contains("timeout:  20 ms  (from the command line)"), "{stdout}");
+    assert!(
+        stdout.contains("--sim  (from the command line)"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("timeout:  20 ms  (from the command line)"),
+        "{stdout}"
+    );
     // A broken file is named.
     std::fs::write(&file, "port = 7\n").unwrap();
     let (_, err, code) = out(rover_in(home.path()).arg("nop"));
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("config.toml") && err.contains("not valid"), "{err}");
+    assert!(
+        err.contains("config.toml") && err.contains("not valid"),
+        "{err}"
+    );
     // Commands that open no link do not read it.
     let (_, err, code) = out(rover_in(home.path()).args(["frame", "encode", "kill"]));
     assert_eq!(code, 0, "{err}");
@@ -264,7 +336,10 @@ fn verbose_logs_every_frame_with_timing() {
     let (_, err, code) = run(&["--sim", "-v", "nop"]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("DEBUG") && err.contains(" send "), "{err}");
-    assert!(err.contains(" answer ") && err.contains("round_trip_us="), "{err}");
+    assert!(
+        err.contains(" answer ") && err.contains("round_trip_us="),
+        "{err}"
+    );
     assert!(!err.contains("EF BE AD DE"), "-v shows no bytes: {err}");
     let (_, err, _) = run(&["--sim", "-vv", "nop"]);
     assert!(err.contains("wrote bytes=EF BE AD DE 16 00"), "{err}");
@@ -288,14 +363,25 @@ fn completions_for_three_shells_and_a_man_page() {
     ] {
         let (stdout, err, code) = run(&["completions", shell]);
         assert_eq!(code, 0, "{shell}: {err}");
-        assert!(stdout.contains(needle), "{shell}: {}", &stdout[..200.min(stdout.len())]);
-        assert!(stdout.contains("throttle") && stdout.contains("watch"), "{shell}");
+        assert!(
+            stdout.contains(needle),
+            "{shell}: {}",
+            &stdout[..200.min(stdout.len())]
+        );
+        assert!(
+            stdout.contains("throttle") && stdout.contains("watch"),
+            "{shell}"
+        );
     }
     let (_, err, code) = run(&["completions", "tcsh"]);
     assert_eq!(code, 2, "{err}");
     let (stdout, _, code) = run(&["man"]);
     assert_eq!(code, 0);
-    assert!(stdout.contains(".TH rover 1"), "{}", &stdout[..200.min(stdout.len())]);
+    assert!(
+        stdout.contains(".TH rover 1"),
+        "{}",
+        &stdout[..200.min(stdout.len())]
+    );
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().to_str().unwrap();
     let (_, err, code) = run(&["man", "--out", d]);
@@ -309,8 +395,16 @@ fn completions_for_three_shells_and_a_man_page() {
 #[test]
 fn subcommand_help_shows_the_vocabulary_it_promises() {
     for sub in [
-        "throttle", "kill", "telemetry", "peripheral", "dead-zones", "csa-gains", "reset", "nop",
-        "raw", "send",
+        "throttle",
+        "kill",
+        "telemetry",
+        "peripheral",
+        "dead-zones",
+        "csa-gains",
+        "reset",
+        "nop",
+        "raw",
+        "send",
     ] {
         let (stdout, _, code) = run(&[sub, "--help"]);
         assert_eq!(code, 0, "{sub}");
@@ -357,7 +451,10 @@ fn a_bare_port_is_on_localhost() {
 fn messages_name_units_spell_ranges_and_cut_long_arguments() {
     let (_, err, code) = run(&["throttle", "1=50@100h"]);
     assert_eq!(code, 2);
-    assert!(err.contains("unknown unit 'h'") && err.contains("ms, s, min"), "{err}");
+    assert!(
+        err.contains("unknown unit 'h'") && err.contains("ms, s, min"),
+        "{err}"
+    );
     let (_, err, _) = run(&["throttle", "1=50@100"]);
     assert!(err.contains("has no unit"), "{err}");
     for args in [
@@ -381,7 +478,11 @@ fn messages_name_units_spell_ranges_and_cut_long_arguments() {
     let word = "x".repeat(30_000);
     let (stdout, err, code) = run(&["--json", &word]);
     assert_eq!(code, 2);
-    assert!(err.len() < 1000 && stdout.len() < 1000, "{} bytes", err.len());
+    assert!(
+        err.len() < 1000 && stdout.len() < 1000,
+        "{} bytes",
+        err.len()
+    );
     let raw: Vec<String> = std::iter::once("raw".to_owned())
         .chain(std::iter::once("1".to_owned()))
         .chain((0..5000).map(|_| "00".to_owned()))
@@ -425,7 +526,10 @@ fn a_teleop_script_with_a_bad_line_fails_naming_it() {
     );
     assert_eq!(code, 1, "{stdout}\n{err}");
     assert!(err.contains("line 2"), "{err}");
-    assert!(stdout.contains("kill") || stdout.contains("stopped"), "{stdout}");
+    assert!(
+        stdout.contains("kill") || stdout.contains("stopped"),
+        "{stdout}"
+    );
     let (_, err, code) = run_stdin(&["--sim", "teleop", "--keys-from-stdin"], "w\nq\n");
     assert_eq!(code, 0, "{err}");
 }
@@ -433,7 +537,11 @@ fn a_teleop_script_with_a_bad_line_fails_naming_it() {
 #[cfg(not(feature = "ble"))]
 #[test]
 fn ble_without_the_feature_names_it() {
-    for args in [&["ble", "scan"][..], &["--ble", "nop"], &["--ble=RoverHat", "kill"]] {
+    for args in [
+        &["ble", "scan"][..],
+        &["--ble", "nop"],
+        &["--ble=RoverHat", "kill"],
+    ] {
         let (_, err, code) = run(args);
         assert_eq!(code, 2, "{args:?}: {err}");
         assert!(err.contains("cargo feature `ble`"), "{args:?}: {err}");

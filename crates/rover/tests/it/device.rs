@@ -446,8 +446,15 @@ fn ping_json() {
     s.device.set_silent(true);
     let (out, err, code) = run_on(&s, "--timeout 20ms ping --count 3 --json");
     assert_eq!(code, 3, "{err}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let (summary, failure) = out.trim_end().split_once('\n').unwrap();
+    let v: serde_json::Value = serde_json::from_str(summary).unwrap();
     assert_eq!((v["sent"].as_u64(), v["lost"].as_u64()), (Some(3), Some(3)));
+    // Then the failure's own object.
+    let f: serde_json::Value = serde_json::from_str(failure).unwrap();
+    assert_eq!(
+        (f["kind"].as_str(), f["exit_code"].as_u64()),
+        (Some("transport"), Some(3))
+    );
     assert!(err.contains("no response"), "{err}");
 }
 

@@ -313,7 +313,8 @@ fn teleop_script_against_the_fake_board_and_the_twin() {
         .unwrap();
     let stdout = String::from_utf8(out.stdout).unwrap();
     let stderr = String::from_utf8(out.stderr).unwrap();
-    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    // The script ran its good lines; its bad line fails it (exit 1).
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(
         stderr.contains("line 2: 'bogus' is not a key name"),
         "{stderr}"
@@ -328,7 +329,13 @@ fn teleop_script_against_the_fake_board_and_the_twin() {
             .any(|l| l["throttle"] == serde_json::json!([30, 0, 30, 0])),
         "{stdout}"
     );
-    let summary = lines.last().unwrap();
+    let failure = lines.last().unwrap();
+    assert_eq!(failure["kind"], "invalid", "{failure}");
+    assert!(
+        failure["error"].as_str().unwrap().contains("line 2"),
+        "{failure}"
+    );
+    let summary = &lines[lines.len() - 2];
     assert_eq!(summary["summary"], true, "{summary}");
     assert_eq!(summary["stopped"], true, "{summary}");
     // What the board saw: 0x0014 with the timeout asked for, then a kill.

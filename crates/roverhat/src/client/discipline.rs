@@ -143,7 +143,9 @@ impl Rover {
                 round_trip_us = a.at.saturating_duration_since(sent).as_micros() as u64,
                 "answer"
             ),
-            Ok(None) => tracing::debug!(command = %id, attempt, waited_us = sent.elapsed().as_micros() as u64, "no answer"),
+            Ok(None) => {
+                tracing::debug!(command = %id, attempt, waited_us = sent.elapsed().as_micros() as u64, "no answer")
+            }
             Err(e) => tracing::debug!(command = %id, error = %e, "link error"),
         }
         if let (Some(o), Ok(answer)) = (&mut self.observer, &got) {
