@@ -22,6 +22,10 @@
 //!   and [`drive`] (driving options, the full-screen loop, text frames);
 //! - [`cmd`]: runs to and from MCAP files (`record`, `replay`, `plot`,
 //!   `dashboard --replay`, `sim --record`);
+//! - [`config`]: the default link (`ROVER_PORT`, `ROVER_TCP`, the
+//!   configuration file) and `rover link`;
+//! - [`errors`]: how failures are told (one JSON object under `--json`,
+//!   long arguments cut); [`logging`]: `-v` and `RUST_LOG`;
 //! - [`output`]: how sensor values are printed, in text and JSON;
 //! - [`interrupt`]: Ctrl-C as a flag for the long-running subcommands.
 //!
@@ -41,7 +45,8 @@
 //! | 2 | usage error: bad arguments, a value out of range, no link or two links given; nothing was sent and nothing is on stdout |
 //! | 3 | transport error: no response, port missing or in use, permission denied, connection refused, link lost |
 //!
-//! Every error message on stderr says what to try next.
+//! Every error message on stderr says what to try next. Under `--json` a
+//! failure also prints one object on stdout ([`errors`]).
 //!
 //! ```
 //! let r = roverhat_cli::run(["rover", "frame", "encode", "kill"]);

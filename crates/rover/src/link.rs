@@ -43,7 +43,7 @@ use crate::{ports, Failure};
 /// The flags that choose a link, shared by every device command.
 #[derive(Debug, Clone, Default, Args)]
 pub struct LinkArgs {
-    /// Serial port of the board (`/dev/serial0` on a Raspberry Pi, `/dev/ttyUSB0`, `COM3`)
+    /// Serial port of the board (`/dev/serial0` on a Raspberry Pi, `/dev/ttyUSB0`, `COM3`) [default: ROVER_PORT, or port in the config file; `rover link` tells]
     #[arg(long, global = true, value_name = "PATH", help_heading = "Link")]
     pub port: Option<String>,
 
@@ -51,8 +51,9 @@ pub struct LinkArgs {
     #[arg(long, global = true, value_name = "BAUD", help_heading = "Link")]
     pub baud: Option<u32>,
 
-    /// TCP address of the simulator (`rover sim --tcp ADDR`) or a serial-to-TCP bridge;
-    /// `tls://HOST:PORT` for a bridge's TLS accepter (feature `tls`, with --tls-ca)
+    /// TCP address of the simulator (`rover sim --tcp ADDR`) or a serial-to-TCP bridge, a bare
+    /// PORT meaning 127.0.0.1:PORT; `tls://HOST:PORT` for a bridge's TLS accepter (feature `tls`,
+    /// with --tls-ca) [default: ROVER_TCP, or tcp in the config file]
     #[arg(long, global = true, value_name = "ADDR", help_heading = "Link")]
     pub tcp: Option<String>,
 
@@ -349,7 +350,7 @@ impl LinkArgs {
              give at least {} ms, or leave --timeout out (50 ms)",
             timeout.as_millis(),
             least.as_secs_f64() * 1000.0,
-            least.as_millis() + u128::from(least.subsec_nanos() % 1_000_000 != 0),
+            least.as_millis() + u128::from(!least.subsec_nanos().is_multiple_of(1_000_000)),
         )))
     }
 
