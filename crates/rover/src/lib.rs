@@ -412,7 +412,7 @@ pub struct Cli {
     #[arg(long, global = true)]
     pub json: bool,
 
-    /// Log every frame sent and received on stderr, with timing: -v frames, -vv bytes too [env: RUST_LOG]
+    /// Log every frame sent and received on stderr, with timing: -v frames, -vv bytes too (else RUST_LOG)
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]
     pub verbose: u8,
 

@@ -175,10 +175,12 @@ pub fn send(req: &Request, link: &LinkArgs, json: bool, con: &mut Console<'_>) -
 pub fn lost_with_the_twin(req: &Request) -> Option<&'static str> {
     use roverhat_protocol::CommandId as Id;
     match req.command_id() {
-        Id::ControlTelemetry if req.frame().mailbox.first() == Some(&1) => Some("telemetry is on"),
-        Id::SetPeripheralState => Some("the MODI setting is stored"),
-        Id::SetCsaGains => Some("the CSA gains are stored"),
-        Id::SetDeadZones => Some("the dead zones are stored"),
+        Id::ControlTelemetry if req.frame().mailbox.first() == Some(&1) => {
+            Some("telemetry being on")
+        }
+        Id::SetPeripheralState => Some("the stored MODI setting"),
+        Id::SetCsaGains => Some("the stored CSA gains"),
+        Id::SetDeadZones => Some("the stored dead zones"),
         _ => None,
     }
 }
@@ -188,8 +190,8 @@ pub fn lost_with_the_twin(req: &Request) -> Option<&'static str> {
 #[must_use]
 pub fn sim_note(what: &str) -> String {
     format!(
-        "note: {what} only on the in-process twin of --sim, which lives for this one command: \
-         the next `rover --sim` starts a fresh board. For a twin that lasts, run \
+        "note: --sim runs an in-process twin that lives for this one command; {what} ends with \
+         it, and the next `rover --sim` starts a fresh board. For a twin that lasts, run \
          `rover sim --pty-link ./rover.pty` in another terminal and use `rover --port ./rover.pty ...`\n"
     )
 }
