@@ -22,6 +22,7 @@ pub mod record;
 pub mod replay;
 pub mod serve;
 pub mod shell;
+pub mod shellgen;
 pub mod sim;
 pub mod sim_record;
 pub mod simfleet;

@@ -16,6 +16,7 @@ mod arena;
 mod browser;
 mod busy;
 mod cli;
+mod cli_args;
 mod device;
 mod drive;
 mod fleet;
