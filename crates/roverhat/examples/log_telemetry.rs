@@ -1,7 +1,7 @@
 //! Logs telemetry as CSV: time, acceleration (m/s^2), angular rate (rad/s), TOF distance (mm) and motor currents (A).
 //!
 //! ```text
-//! cargo run -p roverhat --example log_telemetry -- --port /dev/serial0 [--period-ms 100] [--count 50]
+//! cargo run -p roverhat --example log_telemetry -- --sim [--period-ms 100] [--count 50]
 //! ```
 //!
 //! Over UART the SDK polls with NOP at the chosen period; the answers carry
@@ -11,7 +11,8 @@ mod common;
 
 use std::time::{Duration, UNIX_EPOCH};
 
-const USAGE: &str = "usage: log_telemetry (--tcp ADDR | --port PATH) [--period-ms MS] [--count N]";
+const USAGE: &str =
+    "usage: log_telemetry (--tcp ADDR | --port PATH | --sim) [--period-ms MS] [--count N]";
 
 fn main() {
     let args = common::Args::parse(USAGE);

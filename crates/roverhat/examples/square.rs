@@ -1,7 +1,7 @@
 //! Drives a square: four legs forward, each followed by a quarter turn on the spot, under the dead-man helper.
 //!
 //! ```text
-//! cargo run -p roverhat --example square -- --tcp 127.0.0.1:7878 [--speed 60] [--leg-ms 1500] [--turn-ms 600]
+//! cargo run -p roverhat --example square -- --sim [--speed 60] [--leg-ms 1500] [--turn-ms 600]
 //! ```
 //!
 //! Motors 1 and 3 are the left side, 2 and 4 the right (tank drive, D20).
@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use roverhat::{DeadMan, Error, Throttle};
 
 const USAGE: &str =
-    "usage: square (--tcp ADDR | --port PATH) [--speed PERCENT] [--leg-ms MS] [--turn-ms MS]";
+    "usage: square (--tcp ADDR | --port PATH | --sim) [--speed PERCENT] [--leg-ms MS] [--turn-ms MS]";
 
 /// Holds `throttles` for `how_long`, refreshing the dead-man as it goes.
 fn hold(

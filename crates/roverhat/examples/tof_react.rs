@@ -1,7 +1,7 @@
 //! Drives forward and slows to a stop as the TOF sensor sees an obstacle come near, backing off if it is too close.
 //!
 //! ```text
-//! cargo run -p roverhat --example tof_react -- --tcp 127.0.0.1:7878 [--stop-mm 150] [--slow-mm 600] [--seconds 20]
+//! cargo run -p roverhat --example tof_react -- --sim [--stop-mm 150] [--slow-mm 600] [--seconds 20]
 //! ```
 //!
 //! The TOF sensor sits on the MODI module: if MODI is off the example turns
@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use roverhat::{DeadMan, Peripheral, Switch, Throttle};
 
 const USAGE: &str =
-    "usage: tof_react (--tcp ADDR | --port PATH) [--stop-mm MM] [--slow-mm MM] [--seconds S]";
+    "usage: tof_react (--tcp ADDR | --port PATH | --sim) [--stop-mm MM] [--slow-mm MM] [--seconds S]";
 
 /// Throttle for a distance: full speed beyond `slow`, zero at `stop`,
 /// a gentle reverse closer than that; no reading means stand still.

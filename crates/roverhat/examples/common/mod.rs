@@ -1,5 +1,6 @@
-//! Command-line handling shared by the examples: `--tcp ADDR` or
-//! `--port PATH`, plus `--name VALUE` options of each example.
+//! Command-line handling shared by the examples: `--tcp ADDR`, `--port
+//! PATH` or `--sim` (a twin in this process, at real time), plus `--name
+//! VALUE` options of each example.
 
 use std::collections::HashMap;
 
@@ -25,6 +26,10 @@ impl Args {
                 println!("{usage}");
                 std::process::exit(0);
             }
+            if name == "sim" {
+                link = Some(("sim".to_owned(), String::new()));
+                continue;
+            }
             let Some(value) = args.next() else {
                 fail(usage, &format!("{flag} needs a value"));
             };
@@ -36,7 +41,7 @@ impl Args {
             }
         }
         if link.is_none() {
-            fail(usage, "give --tcp ADDR or --port PATH");
+            fail(usage, "give --tcp ADDR, --port PATH or --sim");
         }
         Args { link, options }
     }
@@ -45,6 +50,18 @@ impl Args {
     pub fn connect(&self) -> Result<Rover, Error> {
         match &self.link {
             Some((kind, target)) if kind == "tcp" => Rover::connect_tcp(target),
+            #[cfg(feature = "sim")]
+            Some((kind, _)) if kind == "sim" => {
+                // The twin lives as long as its transport, so as long as
+                // the `Rover`.
+                let twin = roverhat::sim::SimHandle::new(roverhat::sim::TwinConfig::default())
+                    .map_err(|e| Error::Usage(format!("cannot build the twin: {e}")))?;
+                Ok(Rover::new(twin.transport()).with_config(twin.client_config()))
+            }
+            #[cfg(not(feature = "sim"))]
+            Some((kind, _)) if kind == "sim" => Err(Error::Usage(
+                "--sim needs the SDK's `sim` feature (on by default)".into(),
+            )),
             Some((_, target)) => Rover::open_serial(target),
             None => Err(Error::Usage("no link given".into())),
         }

@@ -15,6 +15,8 @@ mod common;
 mod ble;
 mod ble_telemetry;
 mod deadman;
+#[cfg(feature = "sim")]
+mod examples;
 mod hardware;
 #[cfg(feature = "mcap")]
 mod record;
