@@ -62,10 +62,17 @@ pub struct SimArgs {
     #[arg(long, value_name = "PATH")]
     pub trace: Option<PathBuf>,
 
-    /// NVM file [default: $XDG_DATA_HOME/roverhat/sim-nvm.bin]; `:memory:`
-    /// keeps it in memory only
+    /// Settings (NVM) file [default: $XDG_DATA_HOME/roverhat/sim-nvm.bin,
+    /// shared by every twin started without --nvm]; `:memory:` keeps it in
+    /// memory only. An existing file must be a settings image; its
+    /// directory must exist
     #[arg(long, value_name = "PATH")]
     pub nvm: Option<PathBuf>,
+
+    /// Replace a settings file that is not a settings image by an erased
+    /// one (without it such a file is refused and left unchanged)
+    #[arg(long)]
+    pub nvm_overwrite: bool,
 
     /// Seed of every random stream (sensor noise, faults)
     #[arg(long, value_name = "N", default_value_t = 0)]
@@ -149,9 +156,40 @@ impl SimArgs {
     /// [`SimArgs::nvm_location`]'s or [`FileNvm::open`]'s.
     pub fn open_nvm(&self, capacity: usize) -> Result<Nvm, NvmError> {
         Ok(match self.nvm_location()? {
-            NvmLocation::File(p) => Nvm::File(FileNvm::open(p, capacity)?),
+            NvmLocation::File(p) => {
+                if self.nvm.is_none() {
+                    // The default file's own directory is the one made.
+                    if let Some(dir) = p.parent() {
+                        std::fs::create_dir_all(dir).map_err(|source| NvmError::Io {
+                            path: p.clone(),
+                            source,
+                        })?;
+                    }
+                }
+                Nvm::File(if self.nvm_overwrite {
+                    FileNvm::open_overwrite(p, capacity)?
+                } else {
+                    FileNvm::open(p, capacity)?
+                })
+            }
             NvmLocation::Memory => Nvm::Memory(MemNvm::new(capacity)),
         })
+    }
+
+    /// The banner line naming the settings file: `nvm: PATH`, with
+    /// `(shared default)` for the default file every twin started without
+    /// `--nvm` uses, or `nvm: :memory:`. `None` when there is no default
+    /// location.
+    #[must_use]
+    pub fn nvm_banner(&self) -> Option<String> {
+        match self.nvm_location().ok()? {
+            NvmLocation::Memory => Some(format!("nvm: {NVM_IN_MEMORY}\n")),
+            NvmLocation::File(p) if self.nvm.is_none() => Some(format!(
+                "nvm: {} (shared default: every twin without --nvm keeps its settings here)\n",
+                p.display()
+            )),
+            NvmLocation::File(p) => Some(format!("nvm: {}\n", p.display())),
+        }
     }
 }
 

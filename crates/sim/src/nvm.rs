@@ -7,9 +7,15 @@
 //! write keeps it. [`MemNvm`] is the same store in memory, for tests and
 //! throw-away runs. [`Nvm`] is either, behind one type.
 //!
-//! Erased memory reads `0xFF`. A file shorter than the store (a new file,
-//! or one from a smaller store) is extended with `0xFF`; a longer one keeps
-//! its tail untouched.
+//! Erased memory reads `0xFF`. A new (or empty) file becomes an erased
+//! store. An existing file is used only if it is a settings image: exactly
+//! the store's size, and either holding a settings record the firmware
+//! reads (D18) or blank (erased, or a first save cut short). Anything else
+//! (a text file given to `--nvm` by mistake, a file of another size) is
+//! refused with [`NvmError::NotAnImage`] and left as it was, unless
+//! [`FileNvm::open_overwrite`] is asked to replace it. The directory the
+//! file lives in must exist: only [`FileNvm::open_default`] creates its
+//! own (`roverhat/` under the data directory).
 //!
 //! The store is byte-addressed and rewritable (EEPROM semantics): any byte
 //! can be written again without an erase. Accesses past the end fail with
@@ -64,6 +70,22 @@ pub enum NvmError {
         #[source]
         source: io::Error,
     },
+    /// The file's directory does not exist (it is never created).
+    #[error("NVM file {path}: the directory {dir} does not exist (create it, or name a file in an existing directory)")]
+    NoDirectory {
+        /// The file.
+        path: PathBuf,
+        /// Its missing directory.
+        dir: PathBuf,
+    },
+    /// The file exists but is not a settings image; it was left unchanged.
+    #[error("NVM file {path} is not a settings image of the twin ({why}); it was left unchanged: name another file, or pass --nvm-overwrite to replace it")]
+    NotAnImage {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        why: String,
+    },
     /// No default location: neither `$XDG_DATA_HOME` nor a home directory.
     #[error(
         "no data directory for the NVM file (set $XDG_DATA_HOME or $HOME, or pass --nvm PATH)"
@@ -96,6 +118,43 @@ pub fn default_path() -> Result<PathBuf, NvmError> {
         .or_else(dirs::data_dir)
         .ok_or(NvmError::NoDataDir)?;
     Ok(base.join("roverhat").join(DEFAULT_FILE))
+}
+
+/// Whether `bytes` (a whole file) is a settings image for a store of
+/// `capacity` bytes: exactly that long, and either holding a settings
+/// record the firmware reads (either layout, D18) or blank: past the two
+/// settings slots every byte erased, and each slot starting with an erased
+/// or zeroed magic (a first save cut short by a power cut).
+///
+/// # Errors
+/// What is wrong with the image, in words.
+pub fn check_image(bytes: &[u8], capacity: usize) -> Result<(), String> {
+    use roverhat_firmware::settings;
+    if bytes.len() != capacity {
+        let found = if bytes.len() > capacity {
+            format!("more than {capacity}")
+        } else {
+            bytes.len().to_string()
+        };
+        return Err(format!("it holds {found} bytes, an image {capacity}"));
+    }
+    let mut store = Nvm::Memory(MemNvm::from_bytes(bytes.to_vec()));
+    if settings::load(&mut store).slot.is_some() {
+        return Ok(());
+    }
+    let tail_erased = bytes
+        .get(settings::NVM_MIN_CAPACITY..)
+        .is_some_and(|t| t.iter().all(|&b| b == ERASED));
+    let magic_blank = |at: usize| {
+        bytes
+            .get(at..at + 4)
+            .is_some_and(|m| m == [ERASED; 4] || m == [0; 4])
+    };
+    if tail_erased && magic_blank(0) && magic_blank(settings::SLOT_LEN) {
+        Ok(())
+    } else {
+        Err("no settings record, and not blank".into())
+    }
 }
 
 /// An NVM store in memory.
@@ -170,19 +229,41 @@ pub struct FileNvm {
 }
 
 impl FileNvm {
-    /// Opens (or creates, with its parent directories) the store at `path`
-    /// with `capacity` bytes.
+    /// Opens the store at `path` with `capacity` bytes, creating the file
+    /// (erased) if it does not exist or is empty. An existing file must be
+    /// a settings image ([`check_image`]).
     ///
     /// # Errors
-    /// [`NvmError::Io`] if the file cannot be created, read or extended.
+    /// [`NvmError::NoDirectory`] if the file's directory does not exist,
+    /// [`NvmError::NotAnImage`] for a file that is not a settings image
+    /// (left unchanged), [`NvmError::Io`] if the file cannot be created,
+    /// read or written.
     pub fn open(path: impl AsRef<Path>, capacity: usize) -> Result<FileNvm, NvmError> {
-        let path = path.as_ref().to_path_buf();
+        FileNvm::open_with(path.as_ref(), capacity, false)
+    }
+
+    /// [`FileNvm::open`], but a file that is not a settings image is
+    /// replaced by an erased store instead of being refused.
+    ///
+    /// # Errors
+    /// [`NvmError::NoDirectory`] or [`NvmError::Io`].
+    pub fn open_overwrite(path: impl AsRef<Path>, capacity: usize) -> Result<FileNvm, NvmError> {
+        FileNvm::open_with(path.as_ref(), capacity, true)
+    }
+
+    fn open_with(path: &Path, capacity: usize, overwrite: bool) -> Result<FileNvm, NvmError> {
+        let path = path.to_path_buf();
         let io = |source| NvmError::Io {
             path: path.clone(),
             source,
         };
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(io)?;
+        if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            if !dir.is_dir() {
+                return Err(NvmError::NoDirectory {
+                    path: path.clone(),
+                    dir: dir.to_path_buf(),
+                });
+            }
         }
         let mut file = OpenOptions::new()
             .read(true)
@@ -191,17 +272,28 @@ impl FileNvm {
             .truncate(false)
             .open(&path)
             .map_err(io)?;
+        let limit = u64::try_from(capacity)
+            .unwrap_or(u64::MAX)
+            .saturating_add(1);
         let mut bytes = Vec::with_capacity(capacity);
         (&mut file)
-            .take(u64::try_from(capacity).unwrap_or(u64::MAX))
+            .take(limit)
             .read_to_end(&mut bytes)
             .map_err(io)?;
-        let found = bytes.len();
-        if found < capacity {
-            bytes.resize(capacity, ERASED);
-            let tail = bytes.get(found..).unwrap_or_default();
-            file.seek(SeekFrom::Start(u64::try_from(found).unwrap_or(u64::MAX)))
-                .and_then(|_| file.write_all(tail))
+        let fresh = bytes.is_empty();
+        if !fresh {
+            if let Err(why) = check_image(&bytes, capacity) {
+                if !overwrite {
+                    return Err(NvmError::NotAnImage { path, why });
+                }
+                bytes.clear();
+            }
+        }
+        if bytes.is_empty() {
+            bytes = vec![ERASED; capacity];
+            file.set_len(0)
+                .and_then(|()| file.seek(SeekFrom::Start(0)))
+                .and_then(|_| file.write_all(&bytes))
                 .and_then(|()| file.sync_all())
                 .map_err(io)?;
         }
@@ -217,7 +309,14 @@ impl FileNvm {
     /// # Errors
     /// [`NvmError::NoDataDir`] or [`FileNvm::open`]'s.
     pub fn open_default(capacity: usize) -> Result<FileNvm, NvmError> {
-        FileNvm::open(default_path()?, capacity)
+        let path = default_path()?;
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|source| NvmError::Io {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        FileNvm::open(path, capacity)
     }
 
     /// The backing file.
@@ -376,30 +475,118 @@ mod tests {
     #[test]
     fn file_survives_reopen() {
         let dir = temp_dir("reopen");
-        let path = dir.join("sub").join("nvm.bin");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("nvm.bin");
         {
-            let mut f = FileNvm::open(&path, 256).unwrap();
-            assert_eq!(f.as_bytes(), &[ERASED; 256][..]);
+            let mut f = FileNvm::open(&path, DEFAULT_CAPACITY).unwrap();
+            assert_eq!(f.as_bytes(), &[ERASED; DEFAULT_CAPACITY][..]);
             f.write(8, &[0xDE, 0xAD, 0xBE, 0xEF]).unwrap();
-            assert!(f.write(255, &[0, 0]).is_err());
+            assert!(f.write(DEFAULT_CAPACITY - 1, &[0, 0]).is_err());
         }
-        assert_eq!(std::fs::metadata(&path).unwrap().len(), 256);
-        let f = FileNvm::open(&path, 256).unwrap();
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), 4096);
+        let f = FileNvm::open(&path, DEFAULT_CAPACITY).unwrap();
         let mut buf = [0u8; 6];
         f.read(7, &mut buf).unwrap();
         assert_eq!(buf, [0xFF, 0xDE, 0xAD, 0xBE, 0xEF, 0xFF]);
-        // A bigger store over the same file keeps the bytes, erased tail.
+        // A store of another size is not this file's.
         drop(f);
-        let big = FileNvm::open(&path, 512).unwrap();
-        assert_eq!(big.as_bytes()[8], 0xDE);
-        assert_eq!(big.as_bytes()[300], ERASED);
-        assert_eq!(std::fs::metadata(&path).unwrap().len(), 512);
+        let e = FileNvm::open(&path, 8192).unwrap_err();
+        assert!(
+            e.to_string().contains("holds 4096 bytes, an image 8192"),
+            "{e}"
+        );
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), 4096);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A file that is not a settings image is refused and left as it was;
+    /// told to overwrite, the store replaces it.
+    #[test]
+    fn a_text_file_is_refused_unchanged_unless_overwritten() {
+        let dir = temp_dir("text");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("notes.txt");
+        let text = b"shopping: milk, eggs\n".repeat(10);
+        std::fs::write(&path, &text).unwrap();
+        let e = FileNvm::open(&path, DEFAULT_CAPACITY).unwrap_err();
+        assert!(matches!(e, NvmError::NotAnImage { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("notes.txt") && msg.contains("--nvm-overwrite"),
+            "{msg}"
+        );
+        assert!(msg.contains("left unchanged"), "{msg}");
+        assert_eq!(std::fs::read(&path).unwrap(), text);
+        // Of the right size but text all the same.
+        let page: Vec<u8> = text
+            .iter()
+            .copied()
+            .cycle()
+            .take(DEFAULT_CAPACITY)
+            .collect();
+        std::fs::write(&path, &page).unwrap();
+        let e = FileNvm::open(&path, DEFAULT_CAPACITY).unwrap_err();
+        assert!(e.to_string().contains("no settings record"), "{e}");
+        assert_eq!(std::fs::read(&path).unwrap(), page);
+        // Overwritten on request: an erased store.
+        let f = FileNvm::open_overwrite(&path, DEFAULT_CAPACITY).unwrap();
+        assert_eq!(f.as_bytes(), &[ERASED; DEFAULT_CAPACITY][..]);
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            vec![ERASED; DEFAULT_CAPACITY]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_missing_directory_is_an_error_and_not_created() {
+        let dir = temp_dir("nodir");
+        let path = dir.join("sub").join("nvm.bin");
+        let e = FileNvm::open(&path, DEFAULT_CAPACITY).unwrap_err();
+        assert!(matches!(e, NvmError::NoDirectory { .. }), "{e}");
+        assert!(e.to_string().contains("does not exist"), "{e}");
+        let e = FileNvm::open_overwrite(&path, DEFAULT_CAPACITY).unwrap_err();
+        assert!(matches!(e, NvmError::NoDirectory { .. }), "{e}");
+        assert!(!dir.exists(), "no directory was made");
+    }
+
+    /// An image with a settings record, an empty file (as `mktemp` makes)
+    /// and a first save cut short after its magic was zeroed are all
+    /// settings images.
+    #[test]
+    fn what_counts_as_an_image() {
+        use roverhat_firmware::settings::{self, Settings, SLOT_LEN};
+        let mut image = vec![ERASED; DEFAULT_CAPACITY];
+        let mut s = Settings::DEFAULT;
+        s.dead_zones.left_y = 500;
+        let record = settings::encode(&s, 3);
+        image[SLOT_LEN..SLOT_LEN + record.len()].copy_from_slice(&record);
+        assert_eq!(check_image(&image, DEFAULT_CAPACITY), Ok(()));
+        // The record's checksum broken, the magic still there: not blank.
+        image[SLOT_LEN + 10] ^= 1;
+        assert!(check_image(&image, DEFAULT_CAPACITY).is_err());
+        // A first save cut short: magic zeroed, part of the body written.
+        image[SLOT_LEN..SLOT_LEN + 4].fill(0);
+        assert_eq!(check_image(&image, DEFAULT_CAPACITY), Ok(()));
+        // Past the slots the firmware never writes.
+        image[settings::NVM_MIN_CAPACITY + 7] = 0;
+        assert!(check_image(&image, DEFAULT_CAPACITY).is_err());
+        assert!(check_image(&[], DEFAULT_CAPACITY).is_err());
+
+        let dir = temp_dir("empty");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("nvm.bin");
+        std::fs::write(&path, b"").unwrap();
+        let f = FileNvm::open(&path, DEFAULT_CAPACITY).unwrap();
+        assert_eq!(f.as_bytes(), &[ERASED; DEFAULT_CAPACITY][..]);
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), 4096);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn write_reaches_the_file_before_returning() {
         let dir = temp_dir("durable");
+        std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("nvm.bin");
         let mut f = FileNvm::open(&path, 64).unwrap();
         f.write(1, &[7, 7]).unwrap();

@@ -8,7 +8,12 @@
 //! pty: /dev/pts/5
 //! pty-link: /tmp/rover
 //! tcp: 127.0.0.1:40123
+//! nvm: /home/me/.local/share/roverhat/sim-nvm.bin (shared default: ...)
 //! ```
+//!
+//! The last line names the settings file (`--nvm`): the default one is
+//! shared by every twin started without `--nvm`, as one board keeps its
+//! settings from one power-on to the next, and the line says so.
 //!
 //! and serves until the [`Shutdown`] flag is set (SIGINT or SIGTERM), then
 //! writes the trace's `stop` event and removes the pty symlink.
@@ -180,6 +185,7 @@ pub struct Server {
     keys: Option<keys::Keyboard>,
     #[cfg(feature = "hci")]
     hci: Option<hci::Bridge>,
+    nvm_line: Option<String>,
 }
 
 impl std::fmt::Debug for Server {
@@ -244,6 +250,7 @@ impl Server {
             keys: None,
             #[cfg(feature = "hci")]
             hci: None,
+            nvm_line: args.nvm_banner(),
         };
         if let Some(addr) = &args.hci {
             #[cfg(feature = "hci")]
@@ -289,7 +296,8 @@ impl Server {
     }
 
     /// The lines [`run`] prints at start: `pty: PATH`, `pty-link: PATH`,
-    /// `tcp: ADDR`, each ending in a newline.
+    /// `tcp: ADDR`, then `nvm: PATH` (the settings file), each ending in a
+    /// newline.
     #[must_use]
     pub fn banner(&self) -> String {
         let mut s = String::new();
@@ -303,6 +311,9 @@ impl Server {
                 }
                 Endpoint::Tcp { addr } => s.push_str(&format!("tcp: {addr}\n")),
             }
+        }
+        if let Some(line) = &self.nvm_line {
+            s.push_str(line);
         }
         s
     }

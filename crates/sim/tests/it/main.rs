@@ -14,4 +14,5 @@ mod common;
 
 mod determinism;
 mod serve_e2e;
+mod settings_file;
 mod twin;
