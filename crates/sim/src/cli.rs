@@ -58,7 +58,8 @@ pub struct SimArgs {
     #[arg(long, value_name = "SPEC")]
     pub fault: Option<FaultSpec>,
 
-    /// Write a JSON Lines event trace to PATH (`-` for standard output)
+    /// Write a JSON Lines event trace to PATH (`-` for standard output),
+    /// with the rover's pose at 10 Hz while it moves
     #[arg(long, value_name = "PATH")]
     pub trace: Option<PathBuf>,
 

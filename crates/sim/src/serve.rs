@@ -207,7 +207,10 @@ impl Server {
         if args.gamepad && args.peripheral {
             return Err(ServeError::GamepadNeedsCentral);
         }
-        let twin = Twin::new(TwinConfig::from_args(args)?)?;
+        let mut twin = Twin::new(TwinConfig::from_args(args)?)?;
+        if args.trace.is_some() {
+            twin.trace_pose_every(crate::twin::POSE_PERIOD_US);
+        }
         let mut transports: Vec<(Endpoint, Box<dyn ByteLink + Send>)> = Vec::new();
         if args.tcp.is_none() || args.pty_link.is_some() {
             let pty = PtyLink::open(args.pty_link.as_deref()).map_err(ServeError::Pty)?;

@@ -158,6 +158,17 @@ pub enum TraceEvent {
         /// Whether a host is now attached.
         connected: bool,
     },
+    /// Where the rover is (`rover sim --trace`: sampled at 10 Hz, written
+    /// when it changed; see [`Twin::trace_pose_every`](crate::twin::Twin::trace_pose_every)).
+    Pose {
+        /// Centre, metres from the arena's left wall, to the millimetre.
+        x_m: f64,
+        /// Centre, metres from the arena's bottom wall, to the millimetre.
+        y_m: f64,
+        /// Heading, degrees counter-clockwise from +x in (-180, 180], to
+        /// the tenth.
+        heading_deg: f64,
+    },
     /// The fault injector changed a byte.
     Fault {
         /// Which way the byte was going.

@@ -89,8 +89,10 @@ use crate::trace::{TraceEvent, TraceWriter};
 mod ble;
 mod config;
 mod inspect;
+mod pose;
 
 pub use config::TwinConfig;
+pub use pose::POSE_PERIOD_US;
 
 /// A trace sink the twin can own (a file, standard output, a buffer).
 pub type Trace = TraceWriter<Box<dyn Write + Send>>;
@@ -178,6 +180,8 @@ pub struct Twin {
     /// from the in-process model: no virtual host pairs, notifications are
     /// kept whenever the core sends them.
     external_ble: bool,
+    /// Pose events in the trace ([`Twin::trace_pose_every`]).
+    pose_trace: Option<pose::PoseTrace>,
 }
 
 impl std::fmt::Debug for Twin {
@@ -272,6 +276,7 @@ impl Twin {
             trace_error: None,
             seed,
             external_ble: false,
+            pose_trace: None,
         };
         twin.trace_event(
             0,
@@ -339,6 +344,10 @@ impl Twin {
     }
 
     fn move_to(&mut self, t_us: u64) {
+        if self.pose_trace.is_some() {
+            self.move_sampling_pose(t_us);
+            return;
+        }
         self.dev.board_mut().plant.advance_to(t_us, self.throttles);
         self.now = self.now.max(t_us);
     }

@@ -13,6 +13,7 @@
 mod common;
 
 mod determinism;
+mod pose_trace;
 mod serve_e2e;
 mod settings_file;
 mod twin;
