@@ -24,7 +24,11 @@
 //!   symlink to it).
 //! - `--tcp ADDR` alone: TCP instead of the pseudo-terminal. The line
 //!   printed is the address actually bound, so `--tcp 127.0.0.1:0` lets the
-//!   system pick a free port.
+//!   system pick a free port. Several clients may be connected at once;
+//!   they take turns at the UART, one command in flight at a time, each
+//!   answer going to the client that sent the command
+//!   ([`link::tcp`](crate::link::tcp)). Clients that connect and leave are
+//!   logged on standard error and traced (`client`).
 //! - `--tcp ADDR --pty-link PATH`: both. They feed one UART: bytes from
 //!   either reach the firmware, and each response goes back on the link its
 //!   command came from.
@@ -186,6 +190,7 @@ pub struct Server {
     #[cfg(feature = "hci")]
     hci: Option<hci::Bridge>,
     nvm_line: Option<String>,
+    log_clients: bool,
 }
 
 impl std::fmt::Debug for Server {
@@ -221,7 +226,9 @@ impl Server {
             transports.push((endpoint, Box::new(pty)));
         }
         if let Some(addr) = args.tcp {
-            let tcp = TcpLink::bind(addr).map_err(|source| ServeError::Tcp { addr, source })?;
+            let tcp = TcpLink::bind(addr)
+                .map_err(|source| ServeError::Tcp { addr, source })?
+                .paced_at(args.baud);
             let bound = tcp
                 .local_addr()
                 .map_err(|source| ServeError::Tcp { addr, source })?;
@@ -254,6 +261,7 @@ impl Server {
             #[cfg(feature = "hci")]
             hci: None,
             nvm_line: args.nvm_banner(),
+            log_clients: false,
         };
         if let Some(addr) = &args.hci {
             #[cfg(feature = "hci")]
@@ -319,6 +327,12 @@ impl Server {
             s.push_str(line);
         }
         s
+    }
+
+    /// Logs each TCP client that connects or leaves on standard error
+    /// (`rover sim` does); the trace has them either way (`client`).
+    pub fn set_log_clients(&mut self, on: bool) {
+        self.log_clients = on;
     }
 
     /// The twin.
@@ -388,6 +402,7 @@ impl Server {
 /// [`ServeError`] if the server cannot start or a link fails.
 pub fn run(args: &SimArgs, shutdown: &Shutdown) -> Result<(), ServeError> {
     let mut server = Server::new(args)?;
+    server.set_log_clients(true);
     let mut out = io::stdout().lock();
     let _ = out.write_all(server.banner().as_bytes());
     let _ = out.flush();

@@ -169,6 +169,15 @@ pub enum TraceEvent {
         /// the tenth.
         heading_deg: f64,
     },
+    /// A client connected to or left a link that takes several (TCP).
+    Client {
+        /// Its address.
+        addr: String,
+        /// `true` when it connected, `false` when it left.
+        connected: bool,
+        /// Clients connected after the change.
+        clients: usize,
+    },
     /// The fault injector changed a byte.
     Fault {
         /// Which way the byte was going.

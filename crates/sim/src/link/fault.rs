@@ -430,6 +430,10 @@ impl<L: ByteLink> ByteLink for FaultLink<L> {
     fn is_connected(&self) -> bool {
         self.inner.is_connected()
     }
+
+    fn take_client_events(&mut self) -> Vec<super::ClientEvent> {
+        self.inner.take_client_events()
+    }
 }
 
 #[cfg(test)]

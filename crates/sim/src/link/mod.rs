@@ -7,7 +7,8 @@
 //!
 //! - `pty::PtyLink`: a pseudo-terminal, which host programs open as a
 //!   serial port (feature `serve`);
-//! - `tcp::TcpLink`: a TCP listener, one client at a time (feature `serve`);
+//! - `tcp::TcpLink`: a TCP listener, several clients taking turns, one
+//!   command in flight at a time (feature `serve`);
 //! - [`mem::MemLink`]: an in-process pipe, for tests and embedding.
 //!
 //! Wrappers take a link and give a link, so they stack in any order
@@ -109,6 +110,35 @@ pub trait ByteLink {
     fn is_connected(&self) -> bool {
         true
     }
+
+    /// Clients that connected or left since the last call (a transport
+    /// with clients, such as TCP); none by default.
+    fn take_client_events(&mut self) -> Vec<ClientEvent> {
+        Vec::new()
+    }
+}
+
+/// A client of a transport connected or left.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClientEvent {
+    /// The client's address.
+    pub addr: std::net::SocketAddr,
+    /// `true` when it connected, `false` when it left.
+    pub connected: bool,
+    /// Clients connected after the change.
+    pub clients: usize,
+}
+
+impl std::fmt::Display for ClientEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "client {} {} ({} connected)",
+            self.addr,
+            if self.connected { "connected" } else { "left" },
+            self.clients
+        )
+    }
 }
 
 impl<T: ByteLink + ?Sized> ByteLink for &mut T {
@@ -130,6 +160,9 @@ impl<T: ByteLink + ?Sized> ByteLink for &mut T {
     fn is_connected(&self) -> bool {
         T::is_connected(self)
     }
+    fn take_client_events(&mut self) -> Vec<ClientEvent> {
+        T::take_client_events(self)
+    }
 }
 
 impl<T: ByteLink + ?Sized> ByteLink for Box<T> {
@@ -150,6 +183,9 @@ impl<T: ByteLink + ?Sized> ByteLink for Box<T> {
     }
     fn is_connected(&self) -> bool {
         T::is_connected(self)
+    }
+    fn take_client_events(&mut self) -> Vec<ClientEvent> {
+        T::take_client_events(self)
     }
 }
 

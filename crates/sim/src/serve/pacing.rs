@@ -117,6 +117,7 @@ impl Server {
             ports,
             reply_to,
             buf,
+            log_clients,
             ..
         } = self;
         let mut moved = false;
@@ -127,6 +128,19 @@ impl Server {
             };
             buf.clear();
             port.link.recv(now, buf).map_err(fail)?;
+            for e in port.link.take_client_events() {
+                if *log_clients {
+                    eprintln!("roverhat twin: {} {e}", port.endpoint);
+                }
+                twin.trace_event(
+                    now,
+                    &TraceEvent::Client {
+                        addr: e.addr.to_string(),
+                        connected: e.connected,
+                        clients: e.clients,
+                    },
+                );
+            }
             let connected = port.link.is_connected();
             if connected != port.connected {
                 port.connected = connected;

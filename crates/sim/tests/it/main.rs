@@ -16,4 +16,5 @@ mod determinism;
 mod pose_trace;
 mod serve_e2e;
 mod settings_file;
+mod tcp_clients;
 mod twin;

@@ -57,7 +57,7 @@ fn a_square_driven_shows_in_the_pose_events() {
         while t.now() < end && !until(t) {
             let next = t.now() + 10 * MS;
             t.advance_to(next);
-            if next % POSE_PERIOD_US == 0 {
+            if next.is_multiple_of(POSE_PERIOD_US) {
                 let p = t.view().pose;
                 truth.push((next, p.x_m, p.y_m, p.heading_deg()));
             }
@@ -119,7 +119,10 @@ fn a_square_driven_shows_in_the_pose_events() {
     for w in p.windows(2) {
         let dt = w[1].0 - w[0].0;
         assert!(dt >= 100.0 - 1e-9, "{w:?}");
-        assert!((w[1].0 * 1000.0) as u64 % POSE_PERIOD_US == 0, "{w:?}");
+        assert!(
+            ((w[1].0 * 1000.0) as u64).is_multiple_of(POSE_PERIOD_US),
+            "{w:?}"
+        );
     }
     // Each event is the true pose at its time, to the millimetre.
     for &(t_ms, x, y, h) in &p[1..] {
