@@ -29,6 +29,11 @@
 //! - `set_bondable` only works after `accept()`: a pairing request that
 //!   comes before it is answered without bonding. The call is the first
 //!   thing done on a new link.
+//!
+//! The crate's Bumble tests (`bumble::races`) reproduce both beside their
+//! workarounds, holding a new link unaccepted for a while
+//! ([`Accept::After`]); they fail once the stack behaves, and the
+//! workaround can go.
 
 use core::cell::RefCell;
 
@@ -209,6 +214,17 @@ fn sync_bonds<C: Controller, P: PacketPool>(stack: &Stack<'_, C, P>, hosts: &Hos
     }
 }
 
+/// When a new link is taken from the stack ([`run_with`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Accept {
+    /// As soon as the stack reports it (what [`run`] does).
+    AtOnce,
+    /// Only after this many milliseconds, as a board busy elsewhere might:
+    /// kept to show the stack's behaviour while a link waits to be
+    /// accepted (the workarounds above).
+    After(u64),
+}
+
 /// Serves the Peripheral role through `controller` until the stack fails.
 ///
 /// `name` is advertised (it should start with `RoverHat`); `address` is the
@@ -221,6 +237,20 @@ pub async fn run<C: Controller, K: Core>(
     core: &RefCell<K>,
     name: &str,
     address: [u8; 6],
+) -> Result<(), RunError<C::Error>> {
+    run_with(controller, core, name, address, Accept::AtOnce).await
+}
+
+/// [`run`], taking each new link when `accept` says.
+///
+/// # Errors
+/// [`RunError`] when the controller or the host stack fails.
+pub async fn run_with<C: Controller, K: Core>(
+    controller: C,
+    core: &RefCell<K>,
+    name: &str,
+    address: [u8; 6],
+    accept: Accept,
 ) -> Result<(), RunError<C::Error>> {
     let mut resources: HostResources<DefaultPacketPool, 1, 4, 1, 8> = HostResources::new();
     let stack = trouble_host::new(controller, &mut resources)
@@ -243,6 +273,11 @@ pub async fn run<C: Controller, K: Core>(
         loop {
             let conn = advertise(name, &mut peripheral).await?;
             core.borrow_mut().event(BleEvent::AdvertisingStarted);
+            if let Accept::After(ms) = accept {
+                // The advertiser's accept() waits for the link; the stack
+                // holds a link that arrived meanwhile as "connecting".
+                Timer::after_millis(ms).await;
+            }
             let conn = conn.accept().await?.with_attribute_server(&server)?;
             // Workaround (b): bondable right after accept, and only inside
             // the pairing window (D25).

@@ -8,6 +8,7 @@ Two Bumble virtual controllers share one virtual radio link (LocalLink):
 
 Usage: python harness.py peripheral [--no-window]
        python harness.py central [--first-report]
+       python harness.py bonded-peer | pair-at-once | pair-after-discovery
 
 Every check prints one JSON line {"check": name, "ok": bool, ...}; the exit
 code is 0 only if all checks passed. The Rust test reads the lines and
@@ -303,6 +304,74 @@ async def peripheral():
     server.close()
 
 
+# ---- trouble-host 0.8's races on a new link (workarounds (a) and (b)) ------
+
+# The long-term key of a bond the phone holds for the board, and that the
+# Rust side may or may not have kept (--bonded-peer).
+PEER_LTK = bytes(range(0x10, 0x20))
+
+
+async def quick_peer(scenario):
+    """A phone that acts the instant the link is up, before any GATT
+    exchange: bonded-peer encrypts from a bond it holds (as phones do);
+    pair-at-once pairs; pair-after-discovery pairs after discovering the
+    services (after the board took the link). One check line says what
+    happened."""
+    from bumble.keys import PairingKeys
+
+    link = LocalLink()
+    board = Controller("board", link=link, public_address="00:00:00:00:00:B0")
+    phone_ctrl = Controller("phone", link=link, public_address="F0:F1:F2:F3:F4:F5")
+    h4 = H4Server(board)
+    server = await asyncio.start_server(h4.serve, "127.0.0.1", 0)
+    print(server.sockets[0].getsockname()[1], flush=True)
+    await asyncio.wait_for(h4.connected.wait(), 30)
+    phone = Phone(phone_ctrl)
+    await phone.device.power_on()
+    address, _ = await phone.find_board()
+    if scenario == "bonded-peer":
+        await phone.device.keystore.update(
+            str(address), PairingKeys(ltk=PairingKeys.Key(value=PEER_LTK))
+        )
+    # Whether the pairing bonded: Bumble keeps the keys either way, so the
+    # flag both sides agreed on is read from the pairing session.
+    seen = {}
+    manager = phone.device.smp_manager
+    on_pairing = manager.on_pairing
+
+    async def spy(session, identity_address, keys):
+        seen["bonding"] = session.bonding
+        await on_pairing(session, identity_address, keys)
+
+    manager.on_pairing = spy
+    conn = await phone.device.connect(address)
+    gone = asyncio.Event()
+    conn.on("disconnection", lambda *_: gone.set())
+    try:
+        if scenario == "bonded-peer":
+            await asyncio.wait_for(conn.encrypt(), 3.0)
+        else:
+            if scenario == "pair-after-discovery":
+                # The board's GATT server answers only on a link it took.
+                await asyncio.wait_for(Peer(conn).discover_services(), 3.0)
+            await asyncio.wait_for(conn.pair(), 3.0)
+        outcome = "encrypted" if conn.is_encrypted else "not_encrypted"
+    except asyncio.TimeoutError:
+        outcome = "disconnected" if gone.is_set() else "hang"
+    except Exception as e:  # noqa: BLE001 - the refusal is the finding
+        outcome = "disconnected" if gone.is_set() else f"refused: {e!r}"
+    report(scenario, True, outcome=outcome, bonding=seen.get("bonding"))
+    # The link stays up a little, so the board takes it and sees it.
+    await asyncio.sleep(1.0)
+    if not gone.is_set():
+        try:
+            await asyncio.wait_for(conn.disconnect(), 3.0)
+        except Exception:  # noqa: BLE001 - gone already
+            pass
+    await asyncio.sleep(0.3)
+    server.close()
+
+
 # ---- the gamepad (Central role) -------------------------------------------
 
 # The report map of the Xbox Wireless Controller (Series X|S) over BLE, as
@@ -454,7 +523,14 @@ def main():
     # time), so the checks after the pairing window are left out.
     WINDOW_CHECKS = "--no-window" not in sys.argv
     role = sys.argv[1] if len(sys.argv) > 1 else "peripheral"
-    scenarios = {"peripheral": peripheral, "central": central}
+    scenarios = {
+        "peripheral": peripheral,
+        "central": central,
+        # Workarounds (a) and (b): see quick_peer.
+        "bonded-peer": lambda: quick_peer("bonded-peer"),
+        "pair-at-once": lambda: quick_peer("pair-at-once"),
+        "pair-after-discovery": lambda: quick_peer("pair-after-discovery"),
+    }
     if role not in scenarios:
         print(f"unknown role {role}", file=sys.stderr)
         sys.exit(2)

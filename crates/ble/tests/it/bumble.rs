@@ -393,3 +393,5 @@ fn central_first_report_needs_listen_before_the_cccd() {
     assert!(status.success());
     assert_eq!(core.motors, [[100; 4], [0; 4]], "{:?}", core.events);
 }
+
+mod races;
