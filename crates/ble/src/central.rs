@@ -9,7 +9,10 @@
 //! [`BleEvent::Connected`], [`BleEvent::BondStored`] on a new bond,
 //! [`BleEvent::EncryptionUp`], [`BleEvent::Disconnected`] (D19, D21). The
 //! bond is the core's (D18): it is handed to the stack before scanning, so
-//! a bonded controller re-encrypts without pairing again.
+//! a bonded controller re-encrypts without pairing again. When the core
+//! goes through a power-on reset ([`ControllerCore::take_disconnect`]),
+//! the link is dropped as the board's power-on would drop it, and
+//! scanning starts over.
 //!
 //! # trouble-host 0.8 workaround
 //!
@@ -25,7 +28,7 @@ use bt_hci::cmd::le::{
 };
 use bt_hci::controller::ControllerCmdSync;
 use embassy_futures::join::join;
-use embassy_futures::select::select;
+use embassy_futures::select::{select, select3, Either};
 use embassy_time::Timer;
 use roverhat_firmware::{BleEvent, Bond};
 use trouble_host::prelude::*;
@@ -48,6 +51,26 @@ pub trait ControllerCore {
     fn event(&mut self, event: BleEvent<'_>);
     /// The stored controller bond (D18).
     fn controller_bond(&mut self) -> Option<Bond>;
+    /// `true` once when the core went through a power-on reset (D12): the
+    /// link, if any, is dropped and scanning starts over. Polled every
+    /// [`POLL_MS`]; a core that never resets under the stack keeps the
+    /// default.
+    fn take_disconnect(&mut self) -> bool {
+        false
+    }
+}
+
+/// How often [`ControllerCore::take_disconnect`] is polled, ms.
+pub const POLL_MS: u64 = 5;
+
+/// Returns once the core asks to start over.
+async fn reset_requested<K: ControllerCore>(core: &RefCell<K>) {
+    loop {
+        Timer::after_millis(POLL_MS).await;
+        if core.borrow_mut().take_disconnect() {
+            return;
+        }
+    }
 }
 
 /// `true` if advertising data `ad` lists the 16-bit service `uuid`.
@@ -166,6 +189,8 @@ where
     let mut central = stack.central();
     let app = async {
         loop {
+            // A reset of the core asked for before this scan is spent.
+            let _ = core.borrow_mut().take_disconnect();
             core.borrow_mut().event(BleEvent::ScanStarted);
             finder.found.set(None);
             let target = {
@@ -178,11 +203,16 @@ where
                     .await?;
                 loop {
                     if let Some(a) = finder.found.get() {
-                        break a;
+                        break Some(a);
+                    }
+                    // A reset while scanning: scan again, from the start.
+                    if core.borrow_mut().take_disconnect() {
+                        break None;
                     }
                     Timer::after_millis(20).await;
                 }
             };
+            let Some(target) = target else { continue };
             let targets = [target];
             let conn = central
                 .connect(&ConnectConfig {
@@ -197,8 +227,16 @@ where
             conn.set_bondable(true)?;
             conn.request_security()?;
             let mut up = false;
-            while !up {
-                match conn.next().await {
+            let mut reset = false;
+            while !up && !reset {
+                let event = match select(conn.next(), reset_requested(core)).await {
+                    Either::First(e) => e,
+                    Either::Second(()) => {
+                        reset = true;
+                        continue;
+                    }
+                };
+                match event {
                     ConnectionEvent::PairingComplete { bond, .. } => {
                         if let Some(b) = bond.as_ref().and_then(from_stack) {
                             core.borrow_mut().event(BleEvent::BondStored(b));
@@ -233,7 +271,9 @@ where
                         }
                     }
                 };
-                select(drive, down).await;
+                // The link ends when the controller goes away, or when the
+                // core resets (D12: a power-on reset drops it).
+                select3(drive, down, reset_requested(core)).await;
             }
             conn.disconnect();
             core.borrow_mut().event(BleEvent::Disconnected);

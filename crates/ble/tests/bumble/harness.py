@@ -7,7 +7,7 @@ Two Bumble virtual controllers share one virtual radio link (LocalLink):
 - "phone": driven by a Bumble host acting as a central.
 
 Usage: python harness.py peripheral [--no-window]
-       python harness.py central [--first-report]
+       python harness.py central [--first-report | --reset]
        python harness.py bonded-peer | pair-at-once | pair-after-discovery
 
 Every check prints one JSON line {"check": name, "ok": bool, ...}; the exit
@@ -455,13 +455,15 @@ async def central():
 
     report_char.on("subscription", on_subscription)
     encrypted = asyncio.Event()
-    connected = asyncio.get_running_loop().create_future()
+    connections = asyncio.Queue()
+    gone = asyncio.Event()
+    pairings = []
 
     def on_connection(conn):
         conn.on("connection_encryption_change", lambda *a: encrypted.set())
-        conn.on("disconnection", lambda *a: None)
-        if not connected.done():
-            connected.set_result(conn)
+        conn.on("disconnection", lambda *a: gone.set())
+        conn.on("pairing", lambda *a: pairings.append(str(conn.peer_address)))
+        connections.put_nowait(conn)
 
     pad.on("connection", on_connection)
     await pad.power_on()
@@ -473,7 +475,7 @@ async def central():
     ]))
     await pad.start_advertising(advertising_data=adv, auto_restart=False)
 
-    conn = await asyncio.wait_for(connected, 10)
+    conn = await asyncio.wait_for(connections.get(), 10)
     report_ok = True
     await asyncio.wait_for(encrypted.wait(), 10)
     report("gamepad_encrypted", conn.is_encrypted)
@@ -502,6 +504,24 @@ async def central():
     report("step", True, name="dead_zone")
     await send(0x8000, 0x0000, 0x8000, 0x0000)
     report("step", True, name="forward")
+    if RESET:
+        # The Rust side resets the board now; its power-on reset drops the
+        # link (D12), and the board scans again.
+        gone.clear()
+        report("step", True, name="ready_for_reset")
+        await asyncio.wait_for(gone.wait(), 10)
+        report("link_dropped_by_reset", True)
+        encrypted.clear()
+        subscribed.clear()
+        await pad.start_advertising(advertising_data=adv, auto_restart=False)
+        conn = await asyncio.wait_for(connections.get(), 15)
+        await asyncio.wait_for(encrypted.wait(), 10)
+        # Re-encrypted from the stored bond: no second pairing.
+        report("reencrypted_after_reset", conn.is_encrypted and len(pairings) == 1,
+               pairings=len(pairings))
+        await asyncio.wait_for(subscribed.wait(), 10)
+        await send(0x8000, 0x8000, 0x8000, 0x0000)
+        report("step", True, name="after_reset")
     await conn.disconnect()
     await asyncio.sleep(0.5)
     report("gamepad_gone", report_ok)
@@ -510,13 +530,18 @@ async def central():
 
 WINDOW_CHECKS = True
 FIRST_REPORT = False
+RESET = False
 
 
 def main():
-    global WINDOW_CHECKS, FIRST_REPORT
+    global WINDOW_CHECKS, FIRST_REPORT, RESET
     # --first-report: the gamepad sends one report the moment the board
     # subscribes, and nothing after it.
     FIRST_REPORT = "--first-report" in sys.argv
+    # --reset: after the steps the Rust side resets the board (it waits for
+    # the "ready_for_reset" step); the gamepad advertises again and expects
+    # the board back, re-encrypting from the bond.
+    RESET = "--reset" in sys.argv
     if os.environ.get("HARNESS_DEBUG"):
         logging.basicConfig(level=logging.DEBUG)
     # --no-window: the board's clock cannot be moved (the twin at real

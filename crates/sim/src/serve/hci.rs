@@ -75,6 +75,10 @@ struct Shared {
     notes: VecDeque<Notification>,
     disconnect: bool,
     linked: bool,
+    /// Power-on resets of the core seen so far, and whether one since the
+    /// Central role's stack last asked.
+    resets: u32,
+    restart: bool,
     failed: Option<String>,
 }
 
@@ -125,6 +129,8 @@ impl Bridge {
                     notes: VecDeque::new(),
                     disconnect: false,
                     linked: false,
+                    resets: twin.device().counters().resets,
+                    restart: false,
                     failed: None,
                 }),
                 Condvar::new(),
@@ -190,6 +196,12 @@ impl Bridge {
         if s.linked && !dev.ble_state().is_connected() {
             s.disconnect = true;
             s.linked = false;
+        }
+        // In the Central role a reset also starts the scan over.
+        let resets = dev.counters().resets;
+        if resets != s.resets {
+            s.resets = resets;
+            s.restart = true;
         }
         for n in notes {
             let note = match n.characteristic {
@@ -267,6 +279,13 @@ impl ControllerCore for BridgeCore {
     }
     fn controller_bond(&mut self) -> Option<Bond> {
         self.bridge.lock().controller_bond
+    }
+    fn take_disconnect(&mut self) -> bool {
+        let mut s = self.bridge.lock();
+        let asked = s.restart || s.disconnect;
+        s.restart = false;
+        s.disconnect = false;
+        asked
     }
 }
 

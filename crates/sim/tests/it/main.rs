@@ -13,6 +13,8 @@
 mod common;
 
 mod determinism;
+#[cfg(feature = "hci")]
+mod hci_reset;
 mod pose_trace;
 mod serve_e2e;
 mod settings_file;

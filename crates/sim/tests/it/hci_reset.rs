@@ -1,0 +1,151 @@
+//! `rover sim --hci` in the Central role, end to end against a Bumble
+//! gamepad (`crates/ble/tests/bumble/harness.py central --reset`): a
+//! System Reset of the twin (D10) drops the real BLE link as a power-on
+//! reset does (D12), the stack scans again, and the gamepad is back,
+//! re-encrypted from the stored bond without pairing again, driving.
+//!
+//! Gated: runs when `ROVERHAT_BUMBLE_PYTHON` names a Python with `bumble`
+//! 0.0.236 installed (`.ci/run` sets it); with the variable set and the
+//! interpreter or the package missing, the test fails.
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpStream;
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use roverhat_protocol::accumulator::ResponseAccumulator;
+use roverhat_protocol::{CommandId, ResponseCode};
+use roverhat_sim::trace::TraceEvent;
+
+use crate::common::{args, frame, read_response, temp_dir, Running};
+
+fn harness() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../ble/tests/bumble/harness.py")
+}
+
+#[test]
+fn hci_central_reset_drops_the_link_and_reencrypts_from_the_bond() {
+    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
+        return;
+    };
+    let mut bumble = Command::new(&python)
+        .arg(harness())
+        .args(["central", "--reset"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
+    let mut lines = BufReader::new(bumble.stdout.take().unwrap()).lines();
+    let port = lines
+        .next()
+        .expect("the harness prints its port (is bumble installed?)")
+        .unwrap();
+    let (tx, rx) = mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in lines.map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+
+    let dir = temp_dir("hci-reset");
+    let trace = dir.join("trace.jsonl");
+    let hci = format!("127.0.0.1:{}", port.trim());
+    let server = Running::start(&args(&[
+        "--nvm",
+        ":memory:",
+        "--tcp",
+        "127.0.0.1:0",
+        "--hci",
+        &hci,
+        "--trace",
+        trace.to_str().unwrap(),
+    ]));
+    let mut uart = TcpStream::connect(server.tcp.unwrap()).unwrap();
+    uart.set_read_timeout(Some(Duration::from_millis(20)))
+        .unwrap();
+
+    let mut checks = Vec::new();
+    let mut reset_sent = false;
+    while let Ok(line) = rx.recv_timeout(Duration::from_secs(60)) {
+        if line.contains("\"name\": \"ready_for_reset\"") {
+            // D10: answered SUCCESS, the reset 1 s later.
+            use std::io::Write;
+            uart.write_all(&frame(0x0015, &[])).unwrap();
+            let mut acc = ResponseAccumulator::new();
+            let (_, r) = read_response(&mut uart, &mut acc, Duration::from_secs(2))
+                .expect("System Reset answered");
+            assert_eq!(r.command_id, CommandId::from(0x0015));
+            assert_eq!(r.code, ResponseCode::Success);
+            reset_sent = true;
+        }
+        checks.push(line);
+    }
+    let status = bumble.wait().unwrap();
+    reader.join().unwrap();
+    drop(uart);
+    let server = server.stop();
+    drop(server);
+    for c in &checks {
+        println!("{c}");
+    }
+    assert!(
+        reset_sent,
+        "the harness never got to the reset: {checks:#?}"
+    );
+    assert!(status.success(), "harness exit {status}: {checks:#?}");
+    for name in [
+        "gamepad_encrypted",
+        "link_dropped_by_reset",
+        "reencrypted_after_reset",
+        "gamepad_gone",
+    ] {
+        let line = checks
+            .iter()
+            .find(|l| l.contains(&format!("\"check\": \"{name}\"")))
+            .unwrap_or_else(|| panic!("check {name} missing: {checks:#?}"));
+        assert!(line.contains("\"ok\": true"), "{line}");
+    }
+
+    // The twin's side, from its trace.
+    let records: Vec<_> = std::fs::read_to_string(&trace)
+        .unwrap()
+        .lines()
+        .map(|l| roverhat_sim::trace::parse_line(l).unwrap())
+        .collect();
+    std::fs::remove_dir_all(&dir).unwrap();
+    let reset_at = records
+        .iter()
+        .position(|r| matches!(&r.event, TraceEvent::Reset { cause } if cause == "system_reset"))
+        .expect("the reset in the trace");
+    let ble_after: Vec<&str> = records[reset_at..]
+        .iter()
+        .filter_map(|r| match &r.event {
+            TraceEvent::Ble { state, .. } => Some(state.as_str()),
+            _ => None,
+        })
+        .collect();
+    // Scanning again, back, encrypted from the bond (no new bond), then the
+    // gamepad leaves.
+    let pos = |s: &str| ble_after.iter().position(|b| *b == s);
+    let scanning = pos("scanning").unwrap_or_else(|| panic!("{ble_after:?}"));
+    let connected = pos("connected").unwrap_or_else(|| panic!("{ble_after:?}"));
+    let encrypted = pos("encrypted").unwrap_or_else(|| panic!("{ble_after:?}"));
+    assert!(
+        scanning < connected && connected < encrypted,
+        "{ble_after:?}"
+    );
+    assert!(
+        !ble_after.contains(&"bonded"),
+        "paired again: {ble_after:?}"
+    );
+    // The sticks drive again after the reset: right stick forward alone.
+    let motors_after: Vec<[i8; 4]> = records[reset_at..]
+        .iter()
+        .filter_map(|r| match r.event {
+            TraceEvent::Motors { throttle } => Some(throttle),
+            _ => None,
+        })
+        .collect();
+    assert!(motors_after.contains(&[0, 100, 0, 100]), "{motors_after:?}");
+    assert_eq!(motors_after.last(), Some(&[0; 4]), "{motors_after:?}");
+}
