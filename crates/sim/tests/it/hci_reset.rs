@@ -1,31 +1,52 @@
 //! `rover sim --hci` in the Central role, end to end against a Bumble
-//! gamepad (`crates/ble/tests/bumble/harness.py central --reset`): a
-//! System Reset of the twin (D10) drops the real BLE link as a power-on
-//! reset does (D12), the stack scans again, and the gamepad is back,
-//! re-encrypted from the stored bond without pairing again, driving.
+//! gamepad (`crates/ble/tests/bumble/harness.py central --reset`): a reset
+//! of the twin (System Reset, D10, or the reset input) drops the real BLE
+//! link as a power-on reset does (D12), the stack scans again, and the
+//! gamepad is back, re-encrypted from the stored bond without pairing
+//! again, driving.
 //!
 //! Gated: runs when `ROVERHAT_BUMBLE_PYTHON` names a Python with `bumble`
 //! 0.0.236 installed (`.ci/run` sets it); with the variable set and the
 //! interpreter or the package missing, the test fails.
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::process::{Command, Stdio};
 use std::sync::mpsc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use roverhat_protocol::accumulator::ResponseAccumulator;
+use roverhat_protocol::frame::ResponseFrame;
 use roverhat_protocol::{CommandId, ResponseCode};
+use roverhat_sim::serve::Server;
 use roverhat_sim::trace::TraceEvent;
 
-use crate::common::{args, frame, read_response, temp_dir, Running};
+use crate::common::{args, frame, temp_dir};
 
 fn harness() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../ble/tests/bumble/harness.py")
 }
 
+/// How the test resets the twin.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Trigger {
+    /// System Reset (0x0015) on the twin's UART: answered, the reset 1 s
+    /// later (D10).
+    SystemReset,
+    /// The reset input (`Twin::reset`), at once.
+    ResetInput,
+}
+
 #[test]
-fn hci_central_reset_drops_the_link_and_reencrypts_from_the_bond() {
+fn hci_central_system_reset_drops_the_link_and_reencrypts_from_the_bond() {
+    central_through_a_reset(Trigger::SystemReset);
+}
+
+#[test]
+fn hci_central_reset_input_drops_the_link_and_reencrypts_from_the_bond() {
+    central_through_a_reset(Trigger::ResetInput);
+}
+
+fn central_through_a_reset(trigger: Trigger) {
     let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
         return;
     };
@@ -47,10 +68,10 @@ fn hci_central_reset_drops_the_link_and_reencrypts_from_the_bond() {
         }
     });
 
-    let dir = temp_dir("hci-reset");
+    let dir = temp_dir(&format!("hci-reset-{trigger:?}"));
     let trace = dir.join("trace.jsonl");
     let hci = format!("127.0.0.1:{}", port.trim());
-    let server = Running::start(&args(&[
+    let mut server = Server::new(&args(&[
         "--nvm",
         ":memory:",
         "--tcp",
@@ -59,31 +80,41 @@ fn hci_central_reset_drops_the_link_and_reencrypts_from_the_bond() {
         &hci,
         "--trace",
         trace.to_str().unwrap(),
-    ]));
-    let mut uart = TcpStream::connect(server.tcp.unwrap()).unwrap();
-    uart.set_read_timeout(Some(Duration::from_millis(20)))
-        .unwrap();
+    ]))
+    .unwrap();
+    let mut uart = TcpStream::connect(server.tcp_addr().unwrap()).unwrap();
+    uart.set_nonblocking(true).unwrap();
 
+    // The serve loop runs here, so the test can reach the twin.
     let mut checks = Vec::new();
     let mut reset_sent = false;
-    while let Ok(line) = rx.recv_timeout(Duration::from_secs(60)) {
-        if line.contains("\"name\": \"ready_for_reset\"") {
-            // D10: answered SUCCESS, the reset 1 s later.
-            use std::io::Write;
-            uart.write_all(&frame(0x0015, &[])).unwrap();
-            let mut acc = ResponseAccumulator::new();
-            let (_, r) = read_response(&mut uart, &mut acc, Duration::from_secs(2))
-                .expect("System Reset answered");
-            assert_eq!(r.command_id, CommandId::from(0x0015));
-            assert_eq!(r.code, ResponseCode::Success);
-            reset_sent = true;
+    let mut answer = Vec::new();
+    let give_up = Instant::now() + Duration::from_secs(90);
+    loop {
+        server.step().unwrap();
+        let mut buf = [0u8; 64];
+        if let Ok(n) = uart.read(&mut buf) {
+            answer.extend_from_slice(&buf[..n]);
         }
-        checks.push(line);
+        match rx.try_recv() {
+            Ok(line) => {
+                if line.contains("\"name\": \"ready_for_reset\"") {
+                    match trigger {
+                        Trigger::SystemReset => uart.write_all(&frame(0x0015, &[])).unwrap(),
+                        Trigger::ResetInput => server.twin_mut().reset(),
+                    }
+                    reset_sent = true;
+                }
+                checks.push(line);
+            }
+            Err(mpsc::TryRecvError::Empty) => {}
+            Err(mpsc::TryRecvError::Disconnected) => break,
+        }
+        assert!(Instant::now() < give_up, "the harness hangs: {checks:#?}");
     }
     let status = bumble.wait().unwrap();
     reader.join().unwrap();
-    drop(uart);
-    let server = server.stop();
+    server.finish("end_of_script");
     drop(server);
     for c in &checks {
         println!("{c}");
@@ -92,6 +123,11 @@ fn hci_central_reset_drops_the_link_and_reencrypts_from_the_bond() {
         reset_sent,
         "the harness never got to the reset: {checks:#?}"
     );
+    if trigger == Trigger::SystemReset {
+        let r = ResponseFrame::parse(&answer).expect("System Reset answered");
+        assert_eq!(r.command_id, CommandId::from(0x0015));
+        assert_eq!(r.code, ResponseCode::Success);
+    }
     assert!(status.success(), "harness exit {status}: {checks:#?}");
     for name in [
         "gamepad_encrypted",
@@ -115,7 +151,10 @@ fn hci_central_reset_drops_the_link_and_reencrypts_from_the_bond() {
     std::fs::remove_dir_all(&dir).unwrap();
     let reset_at = records
         .iter()
-        .position(|r| matches!(&r.event, TraceEvent::Reset { cause } if cause == "system_reset"))
+        .position(|r| {
+            matches!(&r.event, TraceEvent::Reset { cause }
+                if cause == if trigger == Trigger::SystemReset { "system_reset" } else { "external" })
+        })
         .expect("the reset in the trace");
     let ble_after: Vec<&str> = records[reset_at..]
         .iter()
