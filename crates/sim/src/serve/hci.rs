@@ -14,7 +14,10 @@
 //!   (the access to a write after the link was encrypted) sees it;
 //! - after each step the serve loop publishes what the stack asks of the
 //!   core (pairing window, host access, bonds) and hands over the
-//!   notifications the core sent.
+//!   notifications the core sent;
+//! - a power-on reset of the twin (System Reset, the reset input) drops
+//!   the stack's link as the board's reset would (D12), and in the Central
+//!   role starts its scan over.
 //!
 //! The name advertised is [`NAME`]; the board's random static address is
 //! [`ADDRESS`].
