@@ -18,8 +18,9 @@
 //!   answer came within the wait ([`TcpLink::answer_wait_us`]: the frame's
 //!   and the answer's wire time at the `--baud` rate, plus
 //!   [`ANSWER_SLACK_US`]), as with a frame the firmware dropped;
-//! - the client that has the UART may send its next frame at once (what
-//!   comes back is its own either way); only the others wait;
+//! - while no other client has bytes waiting, the client that has the
+//!   UART may send its next frames at once (what comes back is its own
+//!   either way); while others wait, it sends one frame a turn;
 //! - a client that stops halfway through a frame loses its turn after that
 //!   wait, or after [`STALL`] of real time;
 //! - bytes the device sends outside any turn go to the client whose frame
@@ -336,8 +337,8 @@ impl TcpLink {
     }
 
     /// Hands the UART to the next client with bytes waiting, and moves the
-    /// holder's bytes to `out` (it may send its next frame at once: what
-    /// comes back is its own either way).
+    /// holder's bytes to `out`: all of them while nobody else waits (what
+    /// comes back is its own either way), else one frame.
     fn take_turns(&mut self, now_us: u64, out: &mut Vec<u8>) {
         self.expire(now_us);
         if self.floor.is_none() {
@@ -356,8 +357,19 @@ impl TcpLink {
                 });
             }
         }
+        let Some(holder) = self.floor.map(|t| t.client) else {
+            return;
+        };
+        // While others wait, the holder sends one frame a turn.
+        let others = self
+            .clients
+            .iter()
+            .any(|c| c.id != holder && !c.input.is_empty());
         let Some(t) = self.floor.as_mut() else { return };
-        let Some(c) = self.clients.iter_mut().find(|c| c.id == t.client) else {
+        if others && t.answers_owed() > 0 && !t.scan.in_frame() {
+            return;
+        }
+        let Some(c) = self.clients.iter_mut().find(|c| c.id == holder) else {
             return;
         };
         while let Some(b) = c.input.pop_front() {
@@ -365,7 +377,10 @@ impl TcpLink {
             if t.scan.feed(b) {
                 t.owed += RESPONSE_FRAME_LEN;
                 t.since_us = now_us;
-                self.last_sender = Some(t.client);
+                self.last_sender = Some(holder);
+                if others {
+                    break;
+                }
             }
         }
         self.expire(now_us);
@@ -560,6 +575,47 @@ mod tests {
         mine.set_read_timeout(Some(Duration::from_millis(50)))
             .unwrap();
         assert!(mine.read(&mut got).is_err());
+    }
+
+    /// A client that sends frames back to back gets them all through while
+    /// it is alone, and one a turn while another waits.
+    #[test]
+    fn back_to_back_frames_take_turns_with_a_waiting_client() {
+        let mut link = local();
+        let mut a = connect(&link);
+        let mut b = connect(&link);
+        until(&mut link, |l| l.clients().len() == 2);
+        let two: Vec<u8> = [frame(1), frame(2)].concat();
+        a.write_all(&two).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        assert_eq!(device_read(&mut link, 0, 54), two, "alone: both at once");
+        link.send(0, &[0; 2 * RESPONSE_FRAME_LEN]).unwrap();
+        let mut back = [0u8; 2 * RESPONSE_FRAME_LEN];
+        a.read_exact(&mut back).unwrap();
+        // b's turn next (round robin); then three from a and one from b:
+        // a's first, b's, then a's others together.
+        b.write_all(&frame(8)).unwrap();
+        assert_eq!(device_read(&mut link, 0, 27), frame(8));
+        link.send(0, &[0; RESPONSE_FRAME_LEN]).unwrap();
+        let mut one = [0u8; RESPONSE_FRAME_LEN];
+        b.read_exact(&mut one).unwrap();
+        a.write_all(&[frame(3), frame(4), frame(5)].concat())
+            .unwrap();
+        b.write_all(&frame(9)).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        assert_eq!(device_read(&mut link, 0, 27), frame(3), "one of a's");
+        link.send(0, &[0; RESPONSE_FRAME_LEN]).unwrap();
+        assert_eq!(
+            device_read(&mut link, 0, 27),
+            frame(9),
+            "b waited one frame"
+        );
+        link.send(0, &[0; RESPONSE_FRAME_LEN]).unwrap();
+        assert_eq!(
+            device_read(&mut link, 0, 54),
+            [frame(4), frame(5)].concat(),
+            "a alone again"
+        );
     }
 
     /// A frame the device never answers (the firmware dropped it) holds
