@@ -8,7 +8,12 @@
 //! pty: /dev/pts/5
 //! pty-link: /tmp/rover
 //! tcp: 127.0.0.1:40123
+//! nvm: /home/me/.local/share/roverhat/sim-nvm.bin (shared default: ...)
 //! ```
+//!
+//! The last line names the settings file (`--nvm`): the default one is
+//! shared by every twin started without `--nvm`, as one board keeps its
+//! settings from one power-on to the next, and the line says so.
 //!
 //! and serves until the [`Shutdown`] flag is set (SIGINT or SIGTERM), then
 //! writes the trace's `stop` event and removes the pty symlink.
@@ -19,7 +24,11 @@
 //!   symlink to it).
 //! - `--tcp ADDR` alone: TCP instead of the pseudo-terminal. The line
 //!   printed is the address actually bound, so `--tcp 127.0.0.1:0` lets the
-//!   system pick a free port.
+//!   system pick a free port. Several clients may be connected at once;
+//!   they take turns at the UART, one command in flight at a time, each
+//!   answer going to the client that sent the command
+//!   ([`link::tcp`](crate::link::tcp)). Clients that connect and leave are
+//!   logged on standard error and traced (`client`).
 //! - `--tcp ADDR --pty-link PATH`: both. They feed one UART: bytes from
 //!   either reach the firmware, and each response goes back on the link its
 //!   command came from.
@@ -180,6 +189,8 @@ pub struct Server {
     keys: Option<keys::Keyboard>,
     #[cfg(feature = "hci")]
     hci: Option<hci::Bridge>,
+    nvm_line: Option<String>,
+    log_clients: bool,
 }
 
 impl std::fmt::Debug for Server {
@@ -201,7 +212,10 @@ impl Server {
         if args.gamepad && args.peripheral {
             return Err(ServeError::GamepadNeedsCentral);
         }
-        let twin = Twin::new(TwinConfig::from_args(args)?)?;
+        let mut twin = Twin::new(TwinConfig::from_args(args)?)?;
+        if args.trace.is_some() {
+            twin.trace_pose_every(crate::twin::POSE_PERIOD_US);
+        }
         let mut transports: Vec<(Endpoint, Box<dyn ByteLink + Send>)> = Vec::new();
         if args.tcp.is_none() || args.pty_link.is_some() {
             let pty = PtyLink::open(args.pty_link.as_deref()).map_err(ServeError::Pty)?;
@@ -212,7 +226,9 @@ impl Server {
             transports.push((endpoint, Box::new(pty)));
         }
         if let Some(addr) = args.tcp {
-            let tcp = TcpLink::bind(addr).map_err(|source| ServeError::Tcp { addr, source })?;
+            let tcp = TcpLink::bind(addr)
+                .map_err(|source| ServeError::Tcp { addr, source })?
+                .paced_at(args.baud);
             let bound = tcp
                 .local_addr()
                 .map_err(|source| ServeError::Tcp { addr, source })?;
@@ -244,6 +260,8 @@ impl Server {
             keys: None,
             #[cfg(feature = "hci")]
             hci: None,
+            nvm_line: args.nvm_banner(),
+            log_clients: false,
         };
         if let Some(addr) = &args.hci {
             #[cfg(feature = "hci")]
@@ -289,7 +307,8 @@ impl Server {
     }
 
     /// The lines [`run`] prints at start: `pty: PATH`, `pty-link: PATH`,
-    /// `tcp: ADDR`, each ending in a newline.
+    /// `tcp: ADDR`, then `nvm: PATH` (the settings file), each ending in a
+    /// newline.
     #[must_use]
     pub fn banner(&self) -> String {
         let mut s = String::new();
@@ -304,7 +323,16 @@ impl Server {
                 Endpoint::Tcp { addr } => s.push_str(&format!("tcp: {addr}\n")),
             }
         }
+        if let Some(line) = &self.nvm_line {
+            s.push_str(line);
+        }
         s
+    }
+
+    /// Logs each TCP client that connects or leaves on standard error
+    /// (`rover sim` does); the trace has them either way (`client`).
+    pub fn set_log_clients(&mut self, on: bool) {
+        self.log_clients = on;
     }
 
     /// The twin.
@@ -374,6 +402,7 @@ impl Server {
 /// [`ServeError`] if the server cannot start or a link fails.
 pub fn run(args: &SimArgs, shutdown: &Shutdown) -> Result<(), ServeError> {
     let mut server = Server::new(args)?;
+    server.set_log_clients(true);
     let mut out = io::stdout().lock();
     let _ = out.write_all(server.banner().as_bytes());
     let _ = out.flush();

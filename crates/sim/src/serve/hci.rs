@@ -14,7 +14,10 @@
 //!   (the access to a write after the link was encrypted) sees it;
 //! - after each step the serve loop publishes what the stack asks of the
 //!   core (pairing window, host access, bonds) and hands over the
-//!   notifications the core sent.
+//!   notifications the core sent;
+//! - a power-on reset of the twin (System Reset, the reset input) drops
+//!   the stack's link as the board's reset would (D12), and in the Central
+//!   role starts its scan over.
 //!
 //! The name advertised is [`NAME`]; the board's random static address is
 //! [`ADDRESS`].
@@ -75,6 +78,10 @@ struct Shared {
     notes: VecDeque<Notification>,
     disconnect: bool,
     linked: bool,
+    /// Power-on resets of the core seen so far, and whether one since the
+    /// Central role's stack last asked.
+    resets: u32,
+    restart: bool,
     failed: Option<String>,
 }
 
@@ -125,6 +132,8 @@ impl Bridge {
                     notes: VecDeque::new(),
                     disconnect: false,
                     linked: false,
+                    resets: twin.device().counters().resets,
+                    restart: false,
                     failed: None,
                 }),
                 Condvar::new(),
@@ -190,6 +199,12 @@ impl Bridge {
         if s.linked && !dev.ble_state().is_connected() {
             s.disconnect = true;
             s.linked = false;
+        }
+        // In the Central role a reset also starts the scan over.
+        let resets = dev.counters().resets;
+        if resets != s.resets {
+            s.resets = resets;
+            s.restart = true;
         }
         for n in notes {
             let note = match n.characteristic {
@@ -267,6 +282,13 @@ impl ControllerCore for BridgeCore {
     }
     fn controller_bond(&mut self) -> Option<Bond> {
         self.bridge.lock().controller_bond
+    }
+    fn take_disconnect(&mut self) -> bool {
+        let mut s = self.bridge.lock();
+        let asked = s.restart || s.disconnect;
+        s.restart = false;
+        s.disconnect = false;
+        asked
     }
 }
 
