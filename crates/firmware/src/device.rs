@@ -33,6 +33,12 @@ pub const RADIO_RETRY_MS: u64 = 1000;
 /// How long after each power-on reset new Peripheral-role bonds are
 /// accepted (D25).
 pub const PAIRING_WINDOW_MS: u64 = 60_000;
+/// How often a power-on reset that waits for the NVM to commit looks again.
+pub const NVM_COMMIT_POLL_MS: u64 = 10;
+/// The longest a power-on reset waits for the NVM to commit (D18): past it
+/// the reset goes ahead and the uncommitted record is lost (the previous
+/// settings stay in force).
+pub const NVM_COMMIT_WAIT_MS: u64 = 2000;
 
 /// Where a command came from, and so where its response goes (D24).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -172,6 +178,7 @@ pub struct Device<B: Board> {
     stored: Settings,
     slot: Option<SlotInfo>,
     reset_cause: ResetCause,
+    reset_hold_until: Instant,
     uart: CommandAccumulator,
     mailbox: Mailbox,
     sticks: StickReport,
@@ -206,6 +213,7 @@ impl<B: Board> Device<B> {
             stored: Settings::DEFAULT,
             slot: None,
             reset_cause: ResetCause::SystemReset,
+            reset_hold_until: now,
             uart: CommandAccumulator::new(),
             mailbox: [0; MAILBOX_LEN],
             sticks: StickReport::default(),
@@ -512,7 +520,16 @@ impl<B: Board> Device<B> {
                 self.uart.poll_timeout(self.now.as_micros());
                 self.sync_inter_byte();
             }
-            Timer::Reset => self.power_on_reset(self.reset_cause),
+            Timer::Reset => {
+                // A record the NVM has not made durable yet would be lost
+                // by the restart: wait for the commit (D18).
+                if crate::hal::Nvm::pending(self.board.nvm()) && self.now < self.reset_hold_until {
+                    let again = self.now + Duration::from_millis(NVM_COMMIT_POLL_MS);
+                    self.timers.arm(Timer::Reset, again);
+                } else {
+                    self.power_on_reset(self.reset_cause);
+                }
+            }
             Timer::Telemetry => self.telemetry_tick(at),
             Timer::RadioRetry => {
                 if self.ble == BleState::Idle {
@@ -701,6 +718,7 @@ impl<B: Board> Device<B> {
     fn schedule_reset(&mut self, cause: ResetCause, ms: u64) {
         self.reset_cause = cause;
         let at = self.now + Duration::from_millis(ms);
+        self.reset_hold_until = at + Duration::from_millis(NVM_COMMIT_WAIT_MS);
         self.timers.arm(Timer::Reset, at);
     }
 

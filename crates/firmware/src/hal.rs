@@ -168,10 +168,24 @@ pub const NVM_WRITE_MAX: usize = 4;
 /// Byte-addressed, rewritable non-volatile memory (EEPROM or FRAM semantics:
 /// any byte can be written again without an erase).
 ///
-/// Writes are synchronous. The core writes at most [`NVM_WRITE_MAX`] bytes
-/// per call, at offsets that are multiples of [`NVM_WRITE_MAX`], and reads
-/// every record back after writing it; a write that fails or does not read
-/// back as written makes the command answer `FAILURE` (D11).
+/// The core writes at most [`NVM_WRITE_MAX`] bytes per call, at offsets
+/// that are multiples of [`NVM_WRITE_MAX`], and reads every record back
+/// after writing it; a write that fails or does not read back as written
+/// makes the command answer `FAILURE` (D11).
+///
+/// # Split-phase stores
+///
+/// A write is durable when [`Nvm::write`] returns (an EEPROM, FRAM, or the
+/// twin's flushed file), unless the store says otherwise through
+/// [`Nvm::pending`]. A store that cannot write synchronously (flash that
+/// must be erased first and is written in radio timeslots) keeps the bytes
+/// in a write-back image, answers reads from it at once, commits the image
+/// later as a whole (old image or new one after a power cut), and reports
+/// `pending()` until that commit is done. The core then holds the power-on
+/// reset that applies new settings until `pending()` is `false` (polled
+/// every [`NVM_COMMIT_POLL_MS`](crate::NVM_COMMIT_POLL_MS), for at most
+/// [`NVM_COMMIT_WAIT_MS`](crate::NVM_COMMIT_WAIT_MS)), so what a command's
+/// `SUCCESS` announced is on the chip when it takes effect (D18).
 pub trait Nvm: ErrorType {
     /// Size in bytes.
     fn capacity(&self) -> usize;
@@ -187,6 +201,13 @@ pub trait Nvm: ErrorType {
     /// # Errors
     /// The driver's error, for example [`ErrorKind::OutOfRange`] past the end.
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<(), Self::Error>;
+
+    /// `true` while bytes already written are not yet durable (a
+    /// split-phase store, see above). The default, for stores whose writes
+    /// are durable on return, is `false`.
+    fn pending(&self) -> bool {
+        false
+    }
 }
 
 impl<T: Nvm + ?Sized> Nvm for &mut T {
@@ -200,6 +221,10 @@ impl<T: Nvm + ?Sized> Nvm for &mut T {
 
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<(), Self::Error> {
         T::write(self, offset, data)
+    }
+
+    fn pending(&self) -> bool {
+        T::pending(self)
     }
 }
 
