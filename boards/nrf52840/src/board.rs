@@ -169,7 +169,13 @@ mod tests {
     fn every_pin_is_used_once() {
         let mut seen = HashSet::new();
         for a in PINS {
-            assert!(seen.insert((a.port, a.pin)), "{} reuses P{}.{}", a.name, a.port, a.pin);
+            assert!(
+                seen.insert((a.port, a.pin)),
+                "{} reuses P{}.{}",
+                a.name,
+                a.port,
+                a.pin
+            );
             let names: HashSet<_> = PINS.iter().map(|a| a.name).collect();
             assert_eq!(names.len(), PINS.len());
         }
@@ -180,7 +186,12 @@ mod tests {
         for a in PINS {
             let max = if a.port == 0 { 31 } else { 15 };
             assert!(a.port <= 1 && a.pin <= max, "{}", a.name);
-            assert_eq!(a.peripheral, format!("P{}_{:02}", a.port, a.pin), "{}", a.name);
+            assert_eq!(
+                a.peripheral,
+                format!("P{}_{:02}", a.port, a.pin),
+                "{}",
+                a.name
+            );
         }
     }
 

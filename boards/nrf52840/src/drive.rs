@@ -77,8 +77,14 @@ mod tests {
 
     #[test]
     fn full_throttle_drives_all_period() {
-        assert_eq!(BridgeDuty::for_throttle(t(100)), BridgeDuty { in1: TOP, in2: 0 });
-        assert_eq!(BridgeDuty::for_throttle(t(-100)), BridgeDuty { in1: 0, in2: TOP });
+        assert_eq!(
+            BridgeDuty::for_throttle(t(100)),
+            BridgeDuty { in1: TOP, in2: 0 }
+        );
+        assert_eq!(
+            BridgeDuty::for_throttle(t(-100)),
+            BridgeDuty { in1: 0, in2: TOP }
+        );
     }
 
     #[test]

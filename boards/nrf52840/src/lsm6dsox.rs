@@ -61,8 +61,9 @@ impl Lsm6dsox {
         let mut id = [0u8];
         bus.write_read(address, &[reg::WHO_AM_I], &mut id)
             .map_err(Error::Bus)?;
-        if id[0] != WHO_AM_I_VALUE {
-            return Err(Error::WrongId(id[0]));
+        let [id] = id;
+        if id != WHO_AM_I_VALUE {
+            return Err(Error::WrongId(id));
         }
         for (r, v) in [
             (reg::CTRL3_C, CTRL3_C_BDU_INC),
@@ -90,10 +91,11 @@ impl Lsm6dsox {
 /// accel X, Y, Z, each little-endian).
 #[must_use]
 pub fn decode(raw: &[u8; 12]) -> ImuSample {
-    let w = |i: usize| i16::from_le_bytes([raw[2 * i], raw[2 * i + 1]]);
+    let [g0, g1, g2, g3, g4, g5, a0, a1, a2, a3, a4, a5] = *raw;
+    let w = |lo, hi| i16::from_le_bytes([lo, hi]);
     ImuSample {
-        gyro: [w(0), w(1), w(2)],
-        accel: [w(3), w(4), w(5)],
+        gyro: [w(g0, g1), w(g2, g3), w(g4, g5)],
+        accel: [w(a0, a1), w(a2, a3), w(a4, a5)],
     }
 }
 
@@ -157,7 +159,11 @@ mod tests {
         Lsm6dsox::init(&mut c, ADDRESS).unwrap();
         assert_eq!(c.regs[usize::from(reg::CTRL1_XL)] >> 4, 0b0100, "104 Hz");
         assert_eq!((c.regs[usize::from(reg::CTRL1_XL)] >> 2) & 3, 0b11, "±8 g");
-        assert_eq!((c.regs[usize::from(reg::CTRL2_G)] >> 2) & 3, 0b01, "±500 dps");
+        assert_eq!(
+            (c.regs[usize::from(reg::CTRL2_G)] >> 2) & 3,
+            0b01,
+            "±500 dps"
+        );
         assert_eq!(c.regs[usize::from(reg::CTRL3_C)] & 0x44, 0x44);
         // Block data update is set before the sensors start.
         assert_eq!(c.writes[0].0, reg::CTRL3_C);
@@ -167,8 +173,14 @@ mod tests {
     fn wrong_chip_or_no_chip() {
         let mut c = chip();
         c.regs[usize::from(reg::WHO_AM_I)] = 0x69; // an LSM6DS3
-        assert_eq!(Lsm6dsox::init(&mut c, ADDRESS).unwrap_err(), Error::WrongId(0x69));
-        assert!(matches!(Lsm6dsox::init(&mut chip(), ADDRESS_ALT), Err(Error::Bus(_))));
+        assert_eq!(
+            Lsm6dsox::init(&mut c, ADDRESS).unwrap_err(),
+            Error::WrongId(0x69)
+        );
+        assert!(matches!(
+            Lsm6dsox::init(&mut chip(), ADDRESS_ALT),
+            Err(Error::Bus(_))
+        ));
     }
 
     #[test]

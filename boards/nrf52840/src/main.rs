@@ -147,7 +147,7 @@ impl hal::CurrentSense for Currents {
     fn set_gain(&mut self, motor: Motor, gain: CsaGain) -> Result<(), ErrorKind> {
         let slot = self
             .gains
-            .get_mut(usize::from(motor.index()))
+            .get_mut(motor.index())
             .ok_or(ErrorKind::OutOfRange)?;
         *slot = gain;
         Ok(())
@@ -157,7 +157,7 @@ impl hal::CurrentSense for Currents {
         let (sample, gain) = self
             .samples
             .ok_or(ErrorKind::NotReady)?
-            .get(usize::from(motor.index()))
+            .get(motor.index())
             .copied()
             .ok_or(ErrorKind::OutOfRange)?;
         Ok(sense::core_code(sample, gain))
@@ -368,18 +368,15 @@ async fn core_task(shared: &'static SharedCell, mut dog: WatchdogHandle) {
 async fn uart_rx_task(shared: &'static SharedCell, mut rx: BufferedUarteRx<'static>) {
     let mut buf = [0u8; 64];
     loop {
-        // Bytes are handed over as soon as the UART has them.
-        match rx.read(&mut buf).await {
-            Ok(n) => {
-                if let Some(bytes) = buf.get(..n) {
-                    shared
-                        .borrow_mut()
-                        .feed(roverhat_firmware::Input::Uart(bytes));
-                }
+        // Bytes are handed over as soon as the UART has them. A framing or
+        // overrun error loses bytes, as a bad line does; the accumulator
+        // resynchronises (D3).
+        if let Ok(n) = rx.read(&mut buf).await {
+            if let Some(bytes) = buf.get(..n) {
+                shared
+                    .borrow_mut()
+                    .feed(roverhat_firmware::Input::Uart(bytes));
             }
-            // A framing or overrun error loses bytes, as a bad line does;
-            // the accumulator resynchronises (D3).
-            Err(_) => {}
         }
     }
 }
@@ -394,11 +391,7 @@ async fn uart_tx_task(mut tx: BufferedUarteTx<'static>) {
 }
 
 #[embassy_executor::task]
-async fn sensors_task(
-    shared: &'static SharedCell,
-    twim: Twim<'static>,
-    xshut: Output<'static>,
-) {
+async fn sensors_task(shared: &'static SharedCell, twim: Twim<'static>, xshut: Output<'static>) {
     let bus = embassy_sync::blocking_mutex::NoopMutex::new(RefCell::new(twim));
     let mut imu_bus = embassy_embedded_hal::shared_bus::blocking::i2c::I2cDevice::new(&bus);
     let tof_bus = embassy_embedded_hal::shared_bus::blocking::i2c::I2cDevice::new(&bus);
@@ -408,13 +401,8 @@ async fn sensors_task(
     // The TOF is powered up through XSHUT when MODI is on (D14).
     let modi = shared.borrow().dev.settings().modi.is_on();
     let mut tof = if modi {
-        vl53l1x_simple::Vl53l1x::new(
-            tof_bus,
-            xshut,
-            vl53l1x_simple::DEFAULT_ADDRESS,
-            &mut Delay,
-        )
-        .ok()
+        vl53l1x_simple::Vl53l1x::new(tof_bus, xshut, vl53l1x_simple::DEFAULT_ADDRESS, &mut Delay)
+            .ok()
     } else {
         None
     };
@@ -439,10 +427,22 @@ async fn sensors_task(
 /// The SAADC inputs, in channel order: motor 1 sense and reference, ...
 struct SensePins {
     saadc: Peri<'static, peripherals::SAADC>,
-    m1: (Peri<'static, peripherals::P0_02>, Peri<'static, peripherals::P0_03>),
-    m2: (Peri<'static, peripherals::P0_04>, Peri<'static, peripherals::P0_05>),
-    m3: (Peri<'static, peripherals::P0_28>, Peri<'static, peripherals::P0_29>),
-    m4: (Peri<'static, peripherals::P0_30>, Peri<'static, peripherals::P0_31>),
+    m1: (
+        Peri<'static, peripherals::P0_02>,
+        Peri<'static, peripherals::P0_03>,
+    ),
+    m2: (
+        Peri<'static, peripherals::P0_04>,
+        Peri<'static, peripherals::P0_05>,
+    ),
+    m3: (
+        Peri<'static, peripherals::P0_28>,
+        Peri<'static, peripherals::P0_29>,
+    ),
+    m4: (
+        Peri<'static, peripherals::P0_30>,
+        Peri<'static, peripherals::P0_31>,
+    ),
 }
 
 fn saadc_gain(p: Pga) -> Gain {
@@ -495,12 +495,8 @@ async fn currents_task(shared: &'static SharedCell, pins: SensePins) {
     let mut buf = [0i16; 4];
     loop {
         adc.sample(&mut buf).await;
-        let samples = [
-            (buf[0], g1),
-            (buf[1], g2),
-            (buf[2], g3),
-            (buf[3], g4),
-        ];
+        let [s1, s2, s3, s4] = buf;
+        let samples = [(s1, g1), (s2, g2), (s3, g3), (s4, g4)];
         shared.borrow_mut().dev.board_mut().nrf.currents = Some(samples);
         Timer::after_millis(CURRENT_PERIOD_MS).await;
     }
@@ -563,7 +559,10 @@ fn ble_address() -> [u8; 6] {
 }
 
 fn sdc_builder() -> Result<sdc::Builder, sdc::Error> {
-    let mtu = u16::try_from(<trouble_host::prelude::DefaultPacketPool as trouble_host::prelude::PacketPool>::MTU).unwrap_or(251);
+    let mtu = u16::try_from(
+        <trouble_host::prelude::DefaultPacketPool as trouble_host::prelude::PacketPool>::MTU,
+    )
+    .unwrap_or(251);
     sdc::Builder::new()?
         .support_adv()
         .support_peripheral()
@@ -625,10 +624,26 @@ async fn main(spawner: Spawner) {
         Output::new(pin, Level::High, OutputDrive::Standard)
     };
     let leds = [
-        [led(pins.rgb1_r.into()), led(pins.rgb1_g.into()), led(pins.rgb1_b.into())],
-        [led(pins.rgb2_r.into()), led(pins.rgb2_g.into()), led(pins.rgb2_b.into())],
-        [led(pins.rgb3_r.into()), led(pins.rgb3_g.into()), led(pins.rgb3_b.into())],
-        [led(pins.rgb4_r.into()), led(pins.rgb4_g.into()), led(pins.rgb4_b.into())],
+        [
+            led(pins.rgb1_r.into()),
+            led(pins.rgb1_g.into()),
+            led(pins.rgb1_b.into()),
+        ],
+        [
+            led(pins.rgb2_r.into()),
+            led(pins.rgb2_g.into()),
+            led(pins.rgb2_b.into()),
+        ],
+        [
+            led(pins.rgb3_r.into()),
+            led(pins.rgb3_g.into()),
+            led(pins.rgb3_b.into()),
+        ],
+        [
+            led(pins.rgb4_r.into()),
+            led(pins.rgb4_g.into()),
+            led(pins.rgb4_b.into()),
+        ],
     ];
     let mut out = Actuators { pwm_a, pwm_b, leds };
     out.motors([Throttle::ZERO; 4]);
@@ -652,9 +667,8 @@ async fn main(spawner: Spawner) {
     };
     static MPSL: StaticCell<MultiprotocolServiceLayer> = StaticCell::new();
     static SESSIONS: StaticCell<SessionMem<1>> = StaticCell::new();
-    let mpsl_p = nrf_mpsl::Peripherals::new(
-        p.RTC0, p.TIMER0, p.TEMP, p.PPI_CH19, p.PPI_CH30, p.PPI_CH31,
-    );
+    let mpsl_p =
+        nrf_mpsl::Peripherals::new(p.RTC0, p.TIMER0, p.TEMP, p.PPI_CH19, p.PPI_CH30, p.PPI_CH31);
     let Ok(mpsl) = MultiprotocolServiceLayer::with_timeslots(
         mpsl_p,
         Irqs,
@@ -668,11 +682,8 @@ async fn main(spawner: Spawner) {
 
     // The settings image from flash (erased when there is none).
     let flash = Flash::take(mpsl, p.NVMC);
-    let mut store: Store = MapStorage::new(
-        flash,
-        MapConfig::new(FLASH_RANGE),
-        Cache::new_uncached(),
-    );
+    let mut store: Store =
+        MapStorage::new(flash, MapConfig::new(FLASH_RANGE), Cache::new_uncached());
     let mut buf = [0u8; IMAGE_LEN + 32];
     let image = match store
         .fetch_item::<[u8; IMAGE_LEN]>(&mut buf, &IMAGE_KEY)

@@ -128,8 +128,14 @@ mod tests {
                 let s = (volts / pga(gain).range_v() * 2048.0).round() as i16;
                 let measured = sample_amps(s, gain);
                 let back = code_to_amps(core_code(s, gain), gain);
-                assert!((back - measured).abs() <= step, "{gain:?} {amps}: {back} vs {measured}");
-                assert!((measured - amps).abs() < 0.01 * fs + 0.002, "{gain:?} {amps}");
+                assert!(
+                    (back - measured).abs() <= step,
+                    "{gain:?} {amps}: {back} vs {measured}"
+                );
+                assert!(
+                    (measured - amps).abs() < 0.01 * fs + 0.002,
+                    "{gain:?} {amps}"
+                );
             }
         }
     }

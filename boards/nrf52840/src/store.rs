@@ -91,8 +91,13 @@ impl Nvm for WriteBack {
     }
 
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<(), ErrorKind> {
-        let end = offset.checked_add(data.len()).ok_or(ErrorKind::OutOfRange)?;
-        let dst = self.image.get_mut(offset..end).ok_or(ErrorKind::OutOfRange)?;
+        let end = offset
+            .checked_add(data.len())
+            .ok_or(ErrorKind::OutOfRange)?;
+        let dst = self
+            .image
+            .get_mut(offset..end)
+            .ok_or(ErrorKind::OutOfRange)?;
         dst.copy_from_slice(data);
         self.generation = self.generation.wrapping_add(1);
         Ok(())
@@ -145,11 +150,15 @@ mod tests {
 
     #[test]
     fn flash_range_is_whole_pages_below_the_bootloader() {
-        assert_eq!(FLASH_RANGE.start % PAGE, 0);
-        assert_eq!(FLASH_RANGE.end % PAGE, 0);
-        assert!(FLASH_RANGE.end <= 0xF4000);
+        const {
+            assert!(FLASH_RANGE.start.is_multiple_of(PAGE));
+            assert!(FLASH_RANGE.end.is_multiple_of(PAGE));
+            assert!(FLASH_RANGE.end <= 0xF4000);
+        }
         // sequential-storage needs two pages at least; four leave room for
         // many images before an erase.
         assert_eq!((FLASH_RANGE.end - FLASH_RANGE.start) / PAGE, 4);
+        // The image and its map header fit a page many times over.
+        assert!(IMAGE_LEN * 4 < PAGE as usize);
     }
 }
