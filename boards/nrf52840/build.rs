@@ -1,5 +1,7 @@
-//! Puts this board's `memory.x` first on the linker's search path, so
-//! cortex-m-rt's `link.x` includes it (and not another crate's).
+//! Puts this board's memory layout first on the linker's search path as
+//! `memory.x`, so cortex-m-rt's `link.x` includes it: `memory.x` (the image
+//! from 0, flashed by a probe) or, with feature `uf2`, `memory-uf2.x` (the
+//! image above a UF2 bootloader's MBR area).
 
 use std::env;
 use std::fs;
@@ -8,10 +10,16 @@ use std::path::PathBuf;
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed=memory-uf2.x");
     let Some(out) = env::var_os("OUT_DIR").map(PathBuf::from) else {
         return;
     };
-    if let Err(e) = fs::write(out.join("memory.x"), include_bytes!("memory.x")) {
+    let layout: &[u8] = if env::var_os("CARGO_FEATURE_UF2").is_some() {
+        include_bytes!("memory-uf2.x")
+    } else {
+        include_bytes!("memory.x")
+    };
+    if let Err(e) = fs::write(out.join("memory.x"), layout) {
         println!("cargo:warning=could not write memory.x: {e}");
         return;
     }

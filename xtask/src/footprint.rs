@@ -206,6 +206,22 @@ fn origin(name: &str) -> &'static str {
         "example loop and stubs"
     } else if name.starts_with("roverhat_qemu_mps2_an386") {
         "board drivers, sensor model and loop"
+    } else if name.contains("roverhat_nrf52840") {
+        "nRF52840 board tasks and drivers"
+    } else if name.contains("roverhat_ble") {
+        "roverhat_ble"
+    } else if name.contains("trouble_host") || name.contains("bt_hci") {
+        "BLE host (trouble-host, bt-hci)"
+    } else if name.contains("nrf_sdc")
+        || name.contains("nrf_mpsl")
+        || name.starts_with("sdc_")
+        || name.starts_with("mpsl_")
+    {
+        "SoftDevice Controller and MPSL"
+    } else if name.contains("embassy") {
+        "embassy"
+    } else if name.contains("sequential_storage") {
+        "sequential-storage"
     } else if name.contains("compiler_builtins")
         || name.starts_with("__aeabi")
         || ["memcpy", "memmove", "memset", "memcmp"]

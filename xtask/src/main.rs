@@ -14,6 +14,7 @@ mod fleet;
 mod footprint;
 mod fuzz;
 mod network;
+mod nrf;
 mod qemu;
 mod tidy;
 mod util;
@@ -53,6 +54,9 @@ enum Task {
     /// The end-to-end suite (crates/rover/tests/qemu.rs) against the
     /// emulated board.
     QemuTest(qemu::TestArgs),
+    /// The nRF52840 image: release build, clippy, host tests of its pure
+    /// parts, footprint against its budgets (needs clang, libclang-dev).
+    Nrf(nrf::Args),
     /// Twins through one local mosquitto: loss, latency, CPU per rover;
     /// writes target/bench/fleet.json.
     BenchFleet(fleet::Args),
@@ -72,5 +76,6 @@ fn main() -> anyhow::Result<()> {
         Task::Qemu(args) => qemu::run(&args),
         Task::QemuTest(args) => qemu::test(&args),
         Task::BenchFleet(args) => fleet::run(&args),
+        Task::Nrf(args) => nrf::run(&args),
     }
 }

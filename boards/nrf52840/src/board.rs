@@ -225,6 +225,27 @@ mod tests {
     }
 
     #[test]
+    fn the_wiring_table_of_the_docs_is_this_map() {
+        let doc = include_str!("../../../docs/hardware.md");
+        let rows: std::vec::Vec<(&str, &str)> = doc
+            .lines()
+            .filter_map(|l| {
+                let mut cells = l.strip_prefix("| P")?.split(" | ");
+                Some((cells.next()?, cells.next()?))
+            })
+            .collect();
+        assert_eq!(rows.len(), PINS.len());
+        for a in PINS {
+            let pin = format!("{}.{:02}", a.port, a.pin);
+            assert!(
+                rows.contains(&(pin.as_str(), a.name)),
+                "docs/hardware.md has no row for P{pin} {}",
+                a.name
+            );
+        }
+    }
+
+    #[test]
     fn nothing_on_pins_the_dk_reserves() {
         for a in PINS {
             assert!(!DK_RESERVED.contains(&(a.port, a.pin)), "{}", a.name);

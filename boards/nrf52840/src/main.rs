@@ -270,6 +270,8 @@ impl Shared {
         self.dev.board_mut().refresh();
         self.dev.handle(now(), input);
         self.drain();
+        // The core's next deadline may have moved.
+        WAKE.signal(());
     }
 
     fn timeout(&mut self) {
@@ -304,7 +306,6 @@ impl Shared {
             }
         }
         self.dev.board_mut().keep_gains();
-        WAKE.signal(());
     }
 }
 

@@ -36,8 +36,8 @@ pub const PAIRING_WINDOW_MS: u64 = 60_000;
 /// How often a power-on reset that waits for the NVM to commit looks again.
 pub const NVM_COMMIT_POLL_MS: u64 = 10;
 /// The longest a power-on reset waits for the NVM to commit (D18): past it
-/// the reset goes ahead and the uncommitted record is lost (the previous
-/// settings stay in force).
+/// the reset goes ahead, and the record is durable only if the store still
+/// commits it (a power cut before that leaves the previous settings).
 pub const NVM_COMMIT_WAIT_MS: u64 = 2000;
 
 /// Where a command came from, and so where its response goes (D24).

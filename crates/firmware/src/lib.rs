@@ -134,8 +134,8 @@ pub mod timing;
 
 pub use device::{
     stick_throttle, Counters, Device, Origin, Snapshot, NVM_COMMIT_POLL_MS, NVM_COMMIT_WAIT_MS,
-    OUTPUT_CAPACITY, PAIRING_WINDOW_MS,
-    RADIO_RETRY_MS, SETTINGS_RESET_MS, SYSTEM_RESET_MS, TELEMETRY_GAP_MS, TELEMETRY_PERIOD_MS,
+    OUTPUT_CAPACITY, PAIRING_WINDOW_MS, RADIO_RETRY_MS, SETTINGS_RESET_MS, SYSTEM_RESET_MS,
+    TELEMETRY_GAP_MS, TELEMETRY_PERIOD_MS,
 };
 pub use io::{
     BleAction, BleEvent, BleState, ButtonState, Color, Deadlines, HostAccess, Input, Leds,

@@ -19,4 +19,5 @@ mod motors_and_reset;
 mod no_panic;
 mod nvm;
 mod pairing;
+mod split_phase;
 mod telemetry;
