@@ -2,12 +2,13 @@
 //! footprint` does ([`crate::footprint`]) for both of its images: the core
 //! on stub hardware (the minimal board of `examples/footprint`) and the
 //! board image that QEMU runs (`boards/qemu-mps2-an386`), each beside its
-//! budgets.
+//! budgets; and as `cargo xtask nrf` does, the nRF52840 image
+//! (`boards/nrf52840`).
 
 use super::md::{self, f, Align, Table};
 use super::{proc, Ctx, Measured};
 use crate::footprint as fp;
-use crate::{qemu, util};
+use crate::{nrf, qemu, util};
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -19,6 +20,10 @@ pub struct Figures {
     pub minimal: fp::Figures,
     /// The board image of `boards/qemu-mps2-an386`.
     pub board: fp::Figures,
+    /// The nRF52840 image of `boards/nrf52840` (absent from figures of
+    /// before it existed).
+    #[serde(default)]
+    pub nrf: Option<fp::Figures>,
 }
 
 /// The section's heading.
@@ -60,7 +65,18 @@ pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
     minimal.ram_budget = fp::RAM_BUDGET;
     let board_elf = qemu::build_with(|cmd| proc::run(cmd, Duration::from_secs(45 * 60)))?;
     let board = qemu::footprint_of(&size, &board_elf, 15)?;
-    Ok(Measured::Measured(Figures { minimal, board }))
+    let nrf = match ctx.need(nrf::tools())? {
+        Ok(()) => {
+            let elf = nrf::build_with(|cmd| proc::run(cmd, Duration::from_secs(45 * 60)))?;
+            Some(nrf::footprint_of(&size, &elf, 15)?)
+        }
+        Err(_) => None,
+    };
+    Ok(Measured::Measured(Figures {
+        minimal,
+        board,
+        nrf,
+    }))
 }
 
 /// The section's body.
@@ -70,12 +86,15 @@ pub fn render(fig: &Figures) -> String {
          data, RAM = data + bss (without the stack). The minimal board is the firmware \
          core with stub hardware (`crates/firmware/examples/footprint.rs`, the \
          workspace's `{}` profile); the board image is the core with its drivers as \
-         QEMU runs it (`{}`, release).",
+         QEMU runs it (`{}`, release); the nRF52840 image is the core with its \
+         drivers, embassy and the BLE stack on the SoftDevice Controller (`{}`, release, \
+         `cargo xtask nrf`).",
         fp::TARGET,
         fp::PROFILE,
-        qemu::BOARD_DIR
+        qemu::BOARD_DIR,
+        nrf::BOARD_DIR
     ));
-    s.push_str(&md::commands(&["cargo xtask footprint"]));
+    s.push_str(&md::commands(&["cargo xtask footprint", "cargo xtask nrf"]));
     let kib = |b: u64| f(b as f64 / 1024.0, 1);
     let mut t = Table::aligned(
         &[
@@ -97,10 +116,12 @@ pub fn render(fig: &Figures) -> String {
             Align::Left,
         ],
     );
-    for (label, img) in [
-        ("minimal board", &fig.minimal),
-        ("QEMU board image", &fig.board),
-    ] {
+    let images = [
+        Some(("minimal board", &fig.minimal)),
+        Some(("QEMU board image", &fig.board)),
+        fig.nrf.as_ref().map(|n| ("nRF52840 image", n)),
+    ];
+    for (label, img) in images.into_iter().flatten() {
         for (name, bytes, budget) in [
             ("flash", img.flash, img.flash_budget),
             ("RAM", img.ram, img.ram_budget),
@@ -130,5 +151,8 @@ pub fn render(fig: &Figures) -> String {
         "cargo xtask footprint output, QEMU board image",
         &fp::text(&fig.board),
     ));
+    if let Some(n) = &fig.nrf {
+        s.push_str(&md::details("cargo xtask nrf output, nRF52840 image", &fp::text(n)));
+    }
     s
 }

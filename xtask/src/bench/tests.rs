@@ -103,6 +103,7 @@ pub fn report() -> Report {
         footprint: Some(Measured::Measured(footprint::Figures {
             minimal: image("core", 14148, 0, 1896, 24, 4),
             board: image("board", 20480, 8, 3064, 32, 8),
+            nrf: Some(image("nrf", 262144, 4096, 28672, 384, 96)),
         })),
         qemu: Some(Measured::Measured(qemu::tests::figures())),
         network: Some(Measured::Measured(more::network())),
@@ -238,6 +239,16 @@ fn ratios_are_computed_from_the_figures() {
         "<summary>cargo xtask footprint output, QEMU board image</summary>",
     );
     has(&md, "target: thumbv7em-none-eabihf, image: board\n");
+    // 266240 of 393216 bytes of flash, 32768 of 98304 of RAM.
+    has(
+        &md,
+        "| nRF52840 image | flash | 266240 | 260.0 | 384.0 | 68 % | within budget: met |",
+    );
+    has(
+        &md,
+        "| nRF52840 image | RAM | 32768 | 32.0 | 96.0 | 33 % | within budget: met |",
+    );
+    has(&md, "<summary>cargo xtask nrf output, nRF52840 image</summary>");
     has(&md, "Speed factor: **7146x** real time.");
 }
 
@@ -267,7 +278,7 @@ fn each_figure_has_its_command() {
         &md,
         "cargo run --release -p roverhat-sim --example twin_speed -- 600\n",
     );
-    has(&md, "```sh\ncargo xtask footprint\n```");
+    has(&md, "```sh\ncargo xtask footprint\ncargo xtask nrf\n```");
     has(&md, "`cargo xtask qemu --pty-link /tmp/qemu-uart0 &` then ");
     has(
         &md,
