@@ -82,7 +82,7 @@ pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
 /// The section's body.
 pub fn render(fig: &Figures) -> String {
     let mut s = md::para(&format!(
-        "Two images built for a Cortex-M4F (`{}`), sized by `llvm-size`: flash = text + \
+        "Three images built for a Cortex-M4F (`{}`), sized by `llvm-size`: flash = text + \
          data, RAM = data + bss (without the stack). The minimal board is the firmware \
          core with stub hardware (`crates/firmware/examples/footprint.rs`, the \
          workspace's `{}` profile); the board image is the core with its drivers as \
@@ -152,7 +152,10 @@ pub fn render(fig: &Figures) -> String {
         &fp::text(&fig.board),
     ));
     if let Some(n) = &fig.nrf {
-        s.push_str(&md::details("cargo xtask nrf output, nRF52840 image", &fp::text(n)));
+        s.push_str(&md::details(
+            "cargo xtask nrf output, nRF52840 image",
+            &fp::text(n),
+        ));
     }
     s
 }

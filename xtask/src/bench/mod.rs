@@ -18,7 +18,7 @@
 //! | `pyserial_peer` | `bench/pyserial_ping.py` (venv from `bench/requirements.txt`) beside the SDK, same run |
 //! | `host_overhead` | round trips and CPU per command without pacing |
 //! | `sim_speed` | virtual over real time of the twin unpaced (`twin_speed`) |
-//! | `footprint` | flash and RAM on `thumbv7em-none-eabihf` of the minimal board and the QEMU board image (as `cargo xtask footprint`) |
+//! | `footprint` | flash and RAM on `thumbv7em-none-eabihf` of the minimal board and the QEMU board image (as `cargo xtask footprint`), and of the nRF52840 image (as `cargo xtask nrf`) |
 //! | `qemu` | `rover ping` against the board image on QEMU `mps2-an386` beside the twin, unpaced and at 115200 baud |
 //! | `network` | `rover ping` and `bench/tcp_ping.py` through socat and ser2net in front of the paced twin (as `cargo xtask bench-network`) |
 //! | `fleet` | 100 twins, each with its MQTT bridge, through one local mosquitto, beside one bridge alone (as `cargo xtask bench-fleet`) |

@@ -248,7 +248,10 @@ fn ratios_are_computed_from_the_figures() {
         &md,
         "| nRF52840 image | RAM | 32768 | 32.0 | 96.0 | 33 % | within budget: met |",
     );
-    has(&md, "<summary>cargo xtask nrf output, nRF52840 image</summary>");
+    has(
+        &md,
+        "<summary>cargo xtask nrf output, nRF52840 image</summary>",
+    );
     has(&md, "Speed factor: **7146x** real time.");
 }
 
