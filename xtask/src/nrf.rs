@@ -79,6 +79,14 @@ pub fn run(args: &Args) -> Result<()> {
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     footprint::check(&f)?;
+    // The UF2 layout links above the bootloader's area.
+    let uf2 = build_variant(&["--features", "uf2"])?;
+    let at = vector_table_at(&size, &uf2)?;
+    anyhow::ensure!(
+        at == UF2_ORIGIN,
+        "the uf2 image starts at {at:#x}, not {UF2_ORIGIN:#x}"
+    );
+    println!("uf2 layout: vector table at {at:#x}");
     println!(
         "nrf52840: build {:.0} s, all checks {:.0} s",
         built.as_secs_f64(),
@@ -131,14 +139,30 @@ fn board_target_dir() -> PathBuf {
     util::target_dir().join("boards")
 }
 
+/// Where the image of the `uf2` feature starts (`memory-uf2.x`).
+const UF2_ORIGIN: u64 = 0x26000;
+
 /// Builds the image (release, locked) with `run` and returns its path.
 pub fn build_with(run: impl FnOnce(&mut Command) -> Result<()>) -> Result<PathBuf> {
+    build_variant_with(&[], run)
+}
+
+fn build_variant(extra: &[&str]) -> Result<PathBuf> {
+    build_variant_with(extra, util::run)
+}
+
+fn build_variant_with(
+    extra: &[&str],
+    run: impl FnOnce(&mut Command) -> Result<()>,
+) -> Result<PathBuf> {
     // The board's `.cargo/config.toml` (target, linker script) applies
     // only when cargo runs inside its directory.
     let target_dir = board_target_dir();
     run(util::cargo()
         .current_dir(util::root().join(BOARD_DIR))
-        .args(["build", "-q", "--release", "--locked", "--target-dir"])
+        .args(["build", "-q", "--release", "--locked"])
+        .args(extra)
+        .arg("--target-dir")
         .arg(&target_dir))?;
     let elf = target_dir
         .join(footprint::TARGET)
@@ -146,6 +170,18 @@ pub fn build_with(run: impl FnOnce(&mut Command) -> Result<()>) -> Result<PathBu
         .join(BOARD_BIN);
     anyhow::ensure!(elf.is_file(), "{} was not built", elf.display());
     Ok(elf)
+}
+
+/// The address of the image's vector table (`llvm-size -A`).
+fn vector_table_at(size: &str, elf: &Path) -> Result<u64> {
+    let out = util::output(Command::new(size).arg("-A").arg(elf))?;
+    out.lines()
+        .find_map(|l| {
+            let mut f = l.split_whitespace();
+            (f.next()? == ".vector_table").then_some(())?;
+            f.nth(1)?.parse().ok()
+        })
+        .context("llvm-size -A shows no .vector_table")
 }
 
 /// The figures of the image at `elf`, against its budgets.

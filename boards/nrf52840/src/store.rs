@@ -29,7 +29,7 @@ pub const IMAGE_KEY: u8 = 1;
 /// Flash page size, bytes.
 pub const PAGE: u32 = 4096;
 /// The flash range of the settings map: four pages below 0xF4000, where
-/// neither the image (linked below it, `memory.x`) nor a UF2 bootloader
+/// neither the image (linked below it, `memory-probe.x`) nor a UF2 bootloader
 /// (from 0xF4000 up) lies.
 pub const FLASH_RANGE: core::ops::Range<u32> = 0x000F_0000..0x000F_4000;
 
