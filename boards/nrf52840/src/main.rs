@@ -597,7 +597,7 @@ async fn main(spawner: Spawner) {
     wdt_config.timeout_ticks = 32_768 * WATCHDOG_MS / 1000;
     wdt_config.action_during_sleep = wdt::SleepConfig::Run;
     wdt_config.action_during_debug_halt = wdt::HaltConfig::Pause;
-    let Ok((_wdt, [dog])) = Watchdog::try_new(p.WDT, wdt_config) else {
+    let Ok((_wdt, [mut dog])) = Watchdog::try_new(p.WDT, wdt_config) else {
         cortex_m::peripheral::SCB::sys_reset();
     };
 
@@ -691,8 +691,17 @@ async fn main(spawner: Spawner) {
         .await
     {
         Ok(Some(image)) => image,
-        _ => [0xFF; IMAGE_LEN],
+        Ok(None) => [0xFF; IMAGE_LEN],
+        // Pages that are no map (never used, or left by other firmware):
+        // start them afresh, on the defaults (D18).
+        Err(_) => {
+            let _ = store.erase_all().await;
+            [0xFF; IMAGE_LEN]
+        }
     };
+    // Erasing takes up to a few hundred milliseconds: a fresh period for
+    // what remains of the start.
+    dog.pet();
 
     let view = View {
         nrf: Nrf {
