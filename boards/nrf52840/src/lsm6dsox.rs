@@ -37,6 +37,30 @@ pub const CTRL2_G_104HZ_500DPS: u8 = 0x44;
 /// Block data update and register address auto-increment.
 pub const CTRL3_C_BDU_INC: u8 = 0x44;
 
+/// Accelerometer sensitivity, mg per LSB, for the FS_XL bits of `CTRL1_XL`
+/// (0b00 ±2 g, 0b01 ±16 g, 0b10 ±4 g, 0b11 ±8 g; datasheet table 2).
+#[must_use]
+pub fn accel_mg_per_lsb(ctrl1_xl: u8) -> f32 {
+    match (ctrl1_xl >> 2) & 0b11 {
+        0b00 => 0.061,
+        0b01 => 0.488,
+        0b10 => 0.122,
+        _ => 0.244,
+    }
+}
+
+/// Gyroscope sensitivity, mdps per LSB, for the FS_G bits of `CTRL2_G`
+/// (0b00 ±250, 0b01 ±500, 0b10 ±1000, 0b11 ±2000 dps; FS_125 clear).
+#[must_use]
+pub fn gyro_mdps_per_lsb(ctrl2_g: u8) -> f32 {
+    match (ctrl2_g >> 2) & 0b11 {
+        0b00 => 8.75,
+        0b01 => 17.5,
+        0b10 => 35.0,
+        _ => 70.0,
+    }
+}
+
 /// Why the driver failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Error<E> {
@@ -167,6 +191,20 @@ mod tests {
         assert_eq!(c.regs[usize::from(reg::CTRL3_C)] & 0x44, 0x44);
         // Block data update is set before the sensors start.
         assert_eq!(c.writes[0].0, reg::CTRL3_C);
+    }
+
+    #[test]
+    fn the_configured_ranges_give_the_units_of_d17() {
+        use roverhat_protocol::units::{ACCEL_MG_PER_LSB, GYRO_MDPS_PER_LSB};
+        assert_eq!(accel_mg_per_lsb(CTRL1_XL_104HZ_8G), ACCEL_MG_PER_LSB);
+        assert_eq!(gyro_mdps_per_lsb(CTRL2_G_104HZ_500DPS), GYRO_MDPS_PER_LSB);
+        // The full scales hold ±8 g and ±500 dps.
+        let g = f32::from(i16::MAX) * accel_mg_per_lsb(CTRL1_XL_104HZ_8G) / 1000.0;
+        assert!((7.9..8.1).contains(&g), "{g}");
+        let dps = f32::from(i16::MAX) * gyro_mdps_per_lsb(CTRL2_G_104HZ_500DPS) / 1000.0;
+        assert!(dps >= 500.0, "{dps}");
+        // +1 g lying flat reads about 4098.
+        assert!((f32::from(4098i16) * ACCEL_MG_PER_LSB - 1000.0).abs() < 1.0);
     }
 
     #[test]
