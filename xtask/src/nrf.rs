@@ -1,8 +1,9 @@
 //! `cargo xtask nrf`: the nRF52840 image (`boards/nrf52840`) as CI checks
-//! it: built in release for `thumbv7em-none-eabihf`, clippy on the image
-//! and on the host tests of its pure parts, those tests run on the host,
-//! and its footprint against the budgets (384 KiB flash, 96 KiB RAM of the
-//! chip's 1 MiB and 256 KiB).
+//! it: formatted, built in release for `thumbv7em-none-eabihf` (also in
+//! the UF2 bootloader's layout), clippy on the image and on the host tests
+//! of its pure parts, those tests run on the host, and its footprint
+//! against the budgets (384 KiB flash, 96 KiB RAM of the chip's 1 MiB and
+//! 256 KiB).
 //!
 //! The board is a workspace of its own with its own lock file (its crate
 //! set needs a newer Rust than the host workspace's `rust-version`, and its
@@ -40,6 +41,11 @@ pub struct Args {
 pub fn run(args: &Args) -> Result<()> {
     let start = Instant::now();
     tools()?;
+    util::run(
+        util::cargo()
+            .current_dir(util::root().join(BOARD_DIR))
+            .args(["fmt", "--", "--check"]),
+    )?;
     let elf = build_with(util::run)?;
     let built = start.elapsed();
     let dir = util::root().join(BOARD_DIR);
