@@ -3,6 +3,7 @@
 //! commit, and a power cut before it leaves the old settings (D18).
 
 use roverhat_firmware::hal::{self, ErrorKind, Nvm, Parts, Still};
+use roverhat_firmware::Settings;
 use roverhat_firmware::{
     ButtonState, Device, Input, Instant, Output, ResetCause, NVM_COMMIT_POLL_MS,
     NVM_COMMIT_WAIT_MS, SETTINGS_RESET_MS,
@@ -192,4 +193,56 @@ fn a_commit_that_never_comes_holds_the_reset_for_a_bounded_time() {
     // Never committed: a power cut finds the defaults.
     let cut = boot(d.board().nvm.after_power_cut());
     assert_eq!(cut.settings().gains, [CsaGain::G2; 4]);
+}
+
+/// A small deterministic generator (xorshift64*).
+struct Rng(u64);
+
+impl Rng {
+    fn below(&mut self, n: u64) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) % n
+    }
+}
+
+/// Power cuts at random instants of a run of settings commands, with the
+/// commits at random instants too: the board comes back on the settings of
+/// the newest command acknowledged before the last commit, whole (D18).
+#[test]
+fn power_cuts_against_a_split_phase_store() {
+    use roverhat_protocol::command::DeadZones;
+    let mut rng = Rng(0x5EED_0018);
+    for trial in 0..300 {
+        let mut d = boot(WriteBack::erased());
+        let mut acked = Vec::new();
+        let mut durable = d.settings();
+        let mut ms = 10;
+        let steps = 1 + rng.below(12);
+        for k in 0..steps {
+            let v = u16::try_from(trial * 100 + k).unwrap();
+            let code = cmd(
+                &mut d,
+                ms,
+                Command::SetDeadZones(DeadZones {
+                    left_x: v,
+                    left_y: v,
+                    right_x: v,
+                    right_y: v,
+                }),
+            );
+            assert_eq!(code, ResponseCode::Success);
+            acked.push(d.settings());
+            if rng.below(3) == 0 {
+                d.board_mut().nvm.commit();
+                durable = d.settings();
+            }
+            ms += 1 + rng.below(20);
+            run_to(&mut d, ms);
+        }
+        let back = boot(d.board().nvm.after_power_cut()).settings();
+        assert_eq!(back, durable, "trial {trial}");
+        assert!(back == Settings::DEFAULT || acked.contains(&back));
+    }
 }
