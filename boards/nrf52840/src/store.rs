@@ -14,6 +14,10 @@
 //! settings until the commit (`hal::Nvm::pending`), so a settings change
 //! is on flash before it takes effect.
 //!
+//! A host test stores the image through `sequential-storage` on a model of
+//! NOR flash cut after every byte of a store (erases included) and finds
+//! the old image or the new one each time.
+//!
 //! The storage task's round: [`WriteBack::snapshot`] takes the image and
 //! its generation, the task stores the copy, and [`WriteBack::committed`]
 //! clears `pending` unless the core wrote again meanwhile (then the next
@@ -160,5 +164,184 @@ mod tests {
         assert_eq!((FLASH_RANGE.end - FLASH_RANGE.start) / PAGE, 4);
         // The image and its map header fit a page many times over.
         assert!(IMAGE_LEN * 4 < PAGE as usize);
+    }
+}
+
+/// The image through `sequential-storage` on a flash that loses power
+/// part-way through a store, at every byte.
+#[cfg(test)]
+mod power_cut {
+    use super::*;
+    use embedded_storage_async::nor_flash::{
+        ErrorType as FlashErrorType, NorFlash, NorFlashErrorKind, ReadNorFlash,
+    };
+    use sequential_storage::cache::{Cache, Uncached};
+    use sequential_storage::map::{MapConfig, MapStorage};
+    use std::vec;
+    use std::vec::Vec;
+
+    const LEN: usize = (FLASH_RANGE.end - FLASH_RANGE.start) as usize;
+
+    /// NOR flash (writes clear bits, erases set them) of the settings
+    /// pages, which dies after `budget` more bytes written (an erase counts
+    /// one): the write in progress lands only in part.
+    struct Flash {
+        mem: Vec<u8>,
+        budget: Option<usize>,
+        cut_in_erase: bool,
+    }
+
+    impl Flash {
+        fn at(&self, offset: u32, len: usize) -> Result<usize, NorFlashErrorKind> {
+            let i = offset
+                .checked_sub(FLASH_RANGE.start)
+                .ok_or(NorFlashErrorKind::OutOfBounds)? as usize;
+            (i + len <= LEN)
+                .then_some(i)
+                .ok_or(NorFlashErrorKind::OutOfBounds)
+        }
+
+        /// Takes `n` bytes of the budget; how many may still happen.
+        fn spend(&mut self, n: usize) -> usize {
+            match self.budget.as_mut() {
+                None => n,
+                Some(b) => {
+                    let k = n.min(*b);
+                    *b -= k;
+                    k
+                }
+            }
+        }
+
+        fn dead(&self) -> bool {
+            self.budget == Some(0)
+        }
+    }
+
+    impl FlashErrorType for Flash {
+        type Error = NorFlashErrorKind;
+    }
+
+    impl ReadNorFlash for Flash {
+        const READ_SIZE: usize = 1;
+        async fn read(&mut self, offset: u32, bytes: &mut [u8]) -> Result<(), Self::Error> {
+            let i = self.at(offset, bytes.len())?;
+            bytes.copy_from_slice(&self.mem[i..i + bytes.len()]);
+            Ok(())
+        }
+        fn capacity(&self) -> usize {
+            FLASH_RANGE.end as usize
+        }
+    }
+
+    impl NorFlash for Flash {
+        const WRITE_SIZE: usize = 4;
+        const ERASE_SIZE: usize = PAGE as usize;
+
+        async fn erase(&mut self, from: u32, to: u32) -> Result<(), Self::Error> {
+            let i = self.at(from, (to - from) as usize)?;
+            for page in (i..i + (to - from) as usize).step_by(PAGE as usize) {
+                if self.dead() || self.spend(1) == 0 {
+                    // Cut while erasing: half the page erased.
+                    self.mem[page..page + PAGE as usize / 2].fill(0xFF);
+                    self.cut_in_erase = true;
+                    return Err(NorFlashErrorKind::Other);
+                }
+                self.mem[page..page + PAGE as usize].fill(0xFF);
+            }
+            Ok(())
+        }
+
+        async fn write(&mut self, offset: u32, bytes: &[u8]) -> Result<(), Self::Error> {
+            let i = self.at(offset, bytes.len())?;
+            let n = self.spend(bytes.len());
+            for (m, b) in self.mem[i..i + n].iter_mut().zip(bytes) {
+                *m &= *b;
+            }
+            if n < bytes.len() || (self.dead() && n == 0) {
+                return Err(NorFlashErrorKind::Other);
+            }
+            Ok(())
+        }
+    }
+
+    type Map = MapStorage<u8, Flash, Cache<Uncached, Uncached, Uncached, u8>>;
+
+    fn map(flash: Flash) -> Map {
+        MapStorage::new(flash, MapConfig::new(FLASH_RANGE), Cache::new_uncached())
+    }
+
+    fn image(n: u8) -> [u8; IMAGE_LEN] {
+        let mut i = [0u8; IMAGE_LEN];
+        for (k, b) in i.iter_mut().enumerate() {
+            *b = n.wrapping_mul(31).wrapping_add(k as u8);
+        }
+        i
+    }
+
+    fn store(m: &mut Map, img: &[u8; IMAGE_LEN]) -> bool {
+        let mut buf = [0u8; IMAGE_LEN + 32];
+        embassy_futures::block_on(m.store_item(&mut buf, &IMAGE_KEY, img)).is_ok()
+    }
+
+    fn fetch(mem: Vec<u8>) -> Option<[u8; IMAGE_LEN]> {
+        let mut m = map(Flash {
+            mem,
+            budget: None,
+            cut_in_erase: false,
+        });
+        let mut buf = [0u8; IMAGE_LEN + 32];
+        embassy_futures::block_on(m.fetch_item::<[u8; IMAGE_LEN]>(&mut buf, &IMAGE_KEY))
+            .ok()
+            .flatten()
+    }
+
+    #[test]
+    fn a_cut_anywhere_in_a_store_leaves_the_old_image_or_the_new() {
+        // Enough stores before the cut that the map wraps its pages, so
+        // that the cut store also erases and moves.
+        let mut erasing_cuts = 0;
+        for before in 1u8..40 {
+            let mut m = map(Flash {
+                mem: vec![0xFF; LEN],
+                budget: None,
+                cut_in_erase: false,
+            });
+            for n in 0..before {
+                assert!(store(&mut m, &image(n)));
+            }
+            let old = image(before - 1);
+            let (flash, _) = m.destroy();
+            let base = flash.mem;
+            let mut cut_points = 0;
+            let mut completed = false;
+            for budget in 0..20_000 {
+                let mut m = map(Flash {
+                    mem: base.clone(),
+                    budget: Some(budget),
+                    cut_in_erase: false,
+                });
+                let done = store(&mut m, &image(200));
+                let (flash, _) = m.destroy();
+                erasing_cuts += usize::from(flash.cut_in_erase);
+                let back = fetch(flash.mem);
+                if done {
+                    assert_eq!(back, Some(image(200)), "before {before}, budget {budget}");
+                    completed = true;
+                    break;
+                }
+                cut_points += 1;
+                assert!(
+                    back == Some(old) || back == Some(image(200)),
+                    "before {before}, cut after {budget} bytes: neither image"
+                );
+            }
+            assert!(
+                completed && cut_points > IMAGE_LEN,
+                "before {before}: {cut_points}"
+            );
+        }
+        // Some stores had to make room: cuts hit their erases.
+        assert!(erasing_cuts > 0);
     }
 }
