@@ -19,8 +19,10 @@
 //! at the byte after the candidate's first preamble byte, inside the bytes
 //! already buffered. So a real frame that begins inside a false candidate
 //! (garbage that happened to contain `EF BE AD DE`) is still found. The
-//! preamble cannot overlap itself, so every byte is examined by at most
-//! `N / 4 + 1` candidates: time is linear in the input, whatever it is.
+//! bytes are not scanned again for that: where each preamble lies and the
+//! prefix XOR there were noted as they came in (see [`Accumulator`]), so
+//! every byte is looked at once and time is linear in the input, whatever
+//! it is.
 //!
 //! # Inter-byte timeout (D4)
 //!
@@ -53,9 +55,7 @@
 //! assert_eq!(acc.stats().skipped, 3);
 //! ```
 
-use crate::frame::{
-    is_valid, CommandFrame, ResponseFrame, COMMAND_FRAME_LEN, PREAMBLE, RESPONSE_FRAME_LEN,
-};
+use crate::frame::{CommandFrame, ResponseFrame, COMMAND_FRAME_LEN, PREAMBLE, RESPONSE_FRAME_LEN};
 
 /// The inter-byte timeout of D4, in microseconds (10 ms).
 pub const INTER_BYTE_TIMEOUT_US: u64 = 10_000;
@@ -130,10 +130,39 @@ pub struct Stats {
 /// Reassembles frames of `N` bytes (preamble, body, XOR-8 checksum).
 ///
 /// Use [`CommandAccumulator`] or [`ResponseAccumulator`] for typed frames.
+///
+/// `N` is between 5 and 64 (checked when the program is built).
+///
+/// # How a rejected candidate costs no rescan
+///
+/// The checksum of a candidate is the XOR of its body, which is the
+/// difference of two prefix XORs: the XOR of every byte stored so far, and
+/// the same value taken right after the candidate's preamble. While a
+/// candidate's bytes come in, the accumulator notes where a preamble
+/// completes inside it (a bit per byte offset) and the prefix XOR at that
+/// point. When the candidate fails, the next candidate is the lowest noted
+/// offset, or a partial preamble at the end: found with one
+/// `trailing_zeros`, checked with one XOR once its last byte arrives, and
+/// moved to by advancing an offset into a buffer of two frames' room, not
+/// by moving bytes (they are moved back once per frame's length of
+/// advance). Every byte is thus looked at once, whatever the input.
 #[derive(Debug, Clone)]
 pub struct Accumulator<const N: usize> {
-    buf: [u8; N],
+    /// Room for two frames: the candidate is `buf[off..off + len]`.
+    buf: [[u8; N]; 2],
+    /// At the buffer position where a preamble starts, the prefix XOR
+    /// through its last byte.
+    xor_at: [[u8; N]; 2],
+    off: usize,
     len: usize,
+    /// XOR of every byte stored since the accumulator was made.
+    run: u8,
+    /// Bit `j`: a whole preamble starts at byte `j` of the candidate
+    /// (`j >= 4`).
+    starts: u64,
+    /// The candidate's last four bytes, the first in the high byte;
+    /// cleared after its preamble.
+    window: u32,
     last_byte_us: Option<u64>,
     stats: Stats,
 }
@@ -144,13 +173,36 @@ impl<const N: usize> Default for Accumulator<N> {
     }
 }
 
+/// The preamble as a big-endian `u32` of its bytes in the order they
+/// arrive.
+const PREAMBLE_IN_ARRIVAL_ORDER: u32 = u32::from_be_bytes(PREAMBLE);
+
+/// The preamble byte that extends a partial match of `matched` bytes.
+#[inline(always)]
+fn preamble_byte(matched: usize) -> u8 {
+    // `matched` is below 4; the mask lets the compiler drop the bounds
+    // check.
+    PREAMBLE.get(matched & 3).copied().unwrap_or(PREAMBLE[0])
+}
+
 impl<const N: usize> Accumulator<N> {
+    /// A frame has a preamble and a checksum, and the offsets of the
+    /// preambles inside a candidate fit in a `u64`.
+    const FITS: () = assert!(N > PREAMBLE.len() && N <= 64, "N must be 5..=64");
+
     /// An empty accumulator.
     #[must_use]
     pub const fn new() -> Self {
+        #[allow(clippy::let_unit_value)]
+        let () = Self::FITS;
         Accumulator {
-            buf: [0; N],
+            buf: [[0; N]; 2],
+            xor_at: [[0; N]; 2],
+            off: 0,
             len: 0,
+            run: 0,
+            starts: 0,
+            window: 0,
             last_byte_us: None,
             stats: Stats {
                 bytes: 0,
@@ -177,6 +229,9 @@ impl<const N: usize> Accumulator<N> {
     /// Forgets any partial frame (counters stay).
     pub fn clear(&mut self) {
         self.len = 0;
+        self.off = 0;
+        self.starts = 0;
+        self.window = 0;
     }
 
     /// When a held partial frame will expire (D4), in the caller's
@@ -199,7 +254,7 @@ impl<const N: usize> Accumulator<N> {
         let last = self.last_byte_us.filter(|_| self.len > 0);
         match last {
             Some(last) if now_us.saturating_sub(last) >= INTER_BYTE_TIMEOUT_US => {
-                self.len = 0;
+                self.clear();
                 self.stats.timeouts += 1;
                 Some(DropReason::Timeout)
             }
@@ -224,76 +279,217 @@ impl<const N: usize> Accumulator<N> {
     }
 
     /// Feeds `input`, stopping at the first complete or dropped frame.
+    #[inline]
     pub fn feed<'a>(&mut self, input: &'a [u8]) -> Feed<'a, [u8; N]> {
-        for (i, &b) in input.iter().enumerate() {
-            self.stats.bytes += 1;
-            if let Some(event) = self.push(b) {
-                let rest = input.get(i + 1..).unwrap_or(&[]);
-                return match event {
+        // The case that repeats on hostile input (a candidate every few
+        // bytes): inside a candidate, with the rest of it in `input`.
+        if self.len >= PREAMBLE.len() {
+            let need = N - self.len;
+            if let (Some(chunk), Some(rest)) = (input.get(..need), input.get(need..)) {
+                self.extend(chunk);
+                self.stats.bytes += need as u64;
+                return match self.complete() {
                     Ok(frame) => Feed::Frame { frame, rest },
                     Err(reason) => Feed::Dropped { reason, rest },
                 };
             }
         }
+        self.feed_slow(input)
+    }
+
+    #[inline(never)]
+    fn feed_slow<'a>(&mut self, input: &'a [u8]) -> Feed<'a, [u8; N]> {
+        let mut i = 0;
+        loop {
+            if self.len < PREAMBLE.len() {
+                i += self.hunt(input.get(i..).unwrap_or(&[]));
+                if self.len < PREAMBLE.len() {
+                    break;
+                }
+            }
+            // Inside a candidate: take the bytes it still needs at once.
+            let chunk = input.get(i..).unwrap_or(&[]);
+            let chunk = chunk.get(..N - self.len).unwrap_or(chunk);
+            if chunk.is_empty() {
+                break;
+            }
+            self.extend(chunk);
+            i += chunk.len();
+            if self.len == N {
+                self.stats.bytes += i as u64;
+                let rest = input.get(i..).unwrap_or(&[]);
+                return match self.complete() {
+                    Ok(frame) => Feed::Frame { frame, rest },
+                    Err(reason) => Feed::Dropped { reason, rest },
+                };
+            }
+        }
+        self.stats.bytes += i as u64;
         Feed::Consumed
     }
 
-    fn push(&mut self, b: u8) -> Option<Result<[u8; N], DropReason>> {
-        if self.len < PREAMBLE.len() {
-            if PREAMBLE.get(self.len) == Some(&b) {
-                self.store(b);
+    /// Looks for a preamble while fewer than its bytes are held; returns
+    /// how many bytes of `input` it took (up to the preamble's last).
+    #[inline(always)]
+    fn hunt(&mut self, input: &[u8]) -> usize {
+        let held = self.len;
+        let mut len = held;
+        let mut used = input.len();
+        for (k, &b) in input.iter().enumerate() {
+            if b == preamble_byte(len) {
+                len += 1;
+                if len == PREAMBLE.len() {
+                    used = k + 1;
+                    break;
+                }
             } else {
-                // The preamble does not overlap itself: after a mismatch a
-                // new candidate can only start at this very byte.
-                let restart = usize::from(b == PREAMBLE[0]);
-                self.stats.skipped += (self.len + 1 - restart) as u64;
-                self.len = 0;
-                if restart == 1 {
-                    self.store(b);
+                // The preamble does not overlap itself: after a mismatch
+                // a new candidate can only start at this very byte.
+                len = usize::from(b == PREAMBLE[0]);
+            }
+        }
+        // Each byte taken either joined the held preamble or was skipped
+        // (with any it displaced): the held count grew by the former.
+        self.stats.skipped += (used + held - len) as u64;
+        self.len = len;
+        // What is held is always the preamble's first bytes: write all
+        // four (room is there, as `off <= N`); those past `len` are
+        // overwritten before they count.
+        if let Some(dst) = self
+            .buf
+            .as_flattened_mut()
+            .get_mut(self.off..self.off + PREAMBLE.len())
+        {
+            dst.copy_from_slice(&PREAMBLE);
+        }
+        if len == PREAMBLE.len() {
+            // A candidate opens: note the prefix XOR through its preamble;
+            // its body is searched for preambles afresh.
+            if let Some(slot) = self.xor_at.as_flattened_mut().get_mut(self.off) {
+                *slot = self.run;
+            }
+            self.starts = 0;
+            self.window = 0;
+        }
+        used
+    }
+
+    /// Appends body bytes to the candidate, noting every preamble that
+    /// completes among them.
+    #[inline(always)]
+    fn extend(&mut self, chunk: &[u8]) {
+        let base = self.off + self.len;
+        let mut run = self.run;
+        let mut window = self.window;
+        let mut starts = self.starts;
+        let Some(dst) = self
+            .buf
+            .as_flattened_mut()
+            .get_mut(base..base + chunk.len())
+        else {
+            return; // unreachable: `off <= N` and `len + chunk.len() <= N`
+        };
+        let xor_at = self.xor_at.as_flattened_mut();
+        // Byte by byte rather than `copy_from_slice`: the chunks are short
+        // (4 bytes on back-to-back preambles) and a call to `memcpy` costs
+        // more than the copy.
+        for (k, (slot, &b)) in dst.iter_mut().zip(chunk).enumerate() {
+            *slot = b;
+            run ^= b;
+            window = window << 8 | u32::from(b);
+            if window == PREAMBLE_IN_ARRIVAL_ORDER {
+                // A preamble ends here; it starts 3 bytes back, at
+                // candidate byte >= 4 (the window was cleared there).
+                let j = self.len + k + 1 - PREAMBLE.len();
+                starts |= 1u64.wrapping_shl(j as u32);
+                if let Some(slot) = xor_at.get_mut(self.off + j) {
+                    *slot = run;
                 }
             }
-            return None;
         }
-        self.store(b);
-        if self.len < N {
-            return None;
-        }
-        if is_valid(&self.buf) {
-            self.len = 0;
-            self.stats.frames += 1;
-            Some(Ok(self.buf))
+        self.len += chunk.len();
+        self.run = run;
+        self.window = window;
+        self.starts = starts;
+    }
+
+    /// How many of the candidate's last bytes are a preamble's first bytes
+    /// (0 to 3). The window holds no byte of the candidate's own preamble
+    /// that could count: it was cleared after it, and the preamble's only
+    /// `EF` is 4 or more bytes back from anything it shares the window with.
+    #[inline(always)]
+    fn tail(&self) -> usize {
+        let [.., a, b, c] = self.window.to_be_bytes();
+        if [a, b, c] == [PREAMBLE[0], PREAMBLE[1], PREAMBLE[2]] {
+            3
+        } else if [b, c] == [PREAMBLE[0], PREAMBLE[1]] {
+            2
         } else {
-            self.stats.crc_errors += 1;
-            self.resync();
-            Some(Err(DropReason::BadCrc))
+            usize::from(c == PREAMBLE[0])
         }
     }
 
-    fn store(&mut self, b: u8) {
-        if let Some(slot) = self.buf.get_mut(self.len) {
-            *slot = b;
-            self.len += 1;
+    /// A whole candidate is held: a frame, or a bad checksum and a resync.
+    #[inline(always)]
+    fn complete(&mut self) -> Result<[u8; N], DropReason> {
+        let opened = self
+            .xor_at
+            .as_flattened()
+            .get(self.off)
+            .copied()
+            .unwrap_or(!self.run);
+        if self.run == opened {
+            let mut frame = [0; N];
+            if let Some(bytes) = self.buf.as_flattened().get(self.off..self.off + N) {
+                frame.copy_from_slice(bytes);
+            }
+            self.clear();
+            self.stats.frames += 1;
+            Ok(frame)
+        } else {
+            self.stats.crc_errors += 1;
+            self.resync();
+            Err(DropReason::BadCrc)
         }
     }
 
     /// After a bad checksum: keep the buffered bytes from the first place
-    /// after the candidate's start that could begin a preamble (D3).
+    /// after the candidate's start that could begin a preamble (D3): the
+    /// first whole preamble noted, else a partial one at the end.
+    #[inline(always)]
     fn resync(&mut self) {
-        let start = (1..N).find(|&i| {
-            let tail = self.buf.get(i..N).unwrap_or(&[]);
-            let n = tail.len().min(PREAMBLE.len());
-            tail.get(..n) == PREAMBLE.get(..n)
-        });
-        match start {
-            Some(i) => {
-                self.stats.skipped += i as u64;
-                self.buf.copy_within(i..N, 0);
-                self.len = N - i;
+        let skip = if self.starts != 0 {
+            self.starts.trailing_zeros() as usize
+        } else if self.tail() > 0 {
+            N - self.tail()
+        } else {
+            N
+        };
+        self.stats.skipped += skip as u64;
+        if skip == N {
+            self.clear();
+            return;
+        }
+        self.off += skip;
+        self.len = N - skip;
+        // The new candidate's own preamble is bit 0 after the shift.
+        self.starts = self.starts.wrapping_shr(skip as u32) & !1;
+        if self.len < PREAMBLE.len() {
+            // A partial preamble: the search continues byte by byte.
+            self.starts = 0;
+            self.window = 0;
+        }
+        if self.off > N {
+            // Move the candidate back to the start (slicing to its end
+            // first: `copy_within` then stays inside the slice).
+            let (off, end) = (self.off, self.off + self.len);
+            if let Some(bytes) = self.buf.as_flattened_mut().get_mut(..end) {
+                bytes.copy_within(off.., 0);
             }
-            None => {
-                self.stats.skipped += N as u64;
-                self.len = 0;
+            if let Some(xors) = self.xor_at.as_flattened_mut().get_mut(..end) {
+                xors.copy_within(off.., 0);
             }
+            self.off = 0;
         }
     }
 }
@@ -316,6 +512,7 @@ macro_rules! typed_accumulator {
             }
 
             /// Feeds `input`; see [`Accumulator::feed`].
+            #[inline]
             pub fn feed<'a>(&mut self, input: &'a [u8]) -> Feed<'a, $frame> {
                 self.inner.feed(input).map(|bytes| {
                     // A checksum-valid frame of the right length always parses.

@@ -64,12 +64,6 @@ fn check<const N: usize>(bytes: &[u8]) -> Result<&[u8; N], Error> {
     Ok(frame)
 }
 
-/// `true` if `bytes` is a whole frame of `N` bytes with preamble and valid
-/// checksum.
-pub(crate) fn is_valid<const N: usize>(bytes: &[u8; N]) -> bool {
-    check::<N>(bytes).is_ok()
-}
-
 pub(crate) fn u16_at(bytes: &[u8], i: usize) -> u16 {
     match bytes.get(i..i + 2) {
         Some(&[a, b]) => u16::from_le_bytes([a, b]),

@@ -9,5 +9,6 @@
     clippy::indexing_slicing
 )]
 
+mod d3_previous;
 mod doc_frames;
 mod prop;
