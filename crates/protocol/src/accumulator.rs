@@ -177,6 +177,35 @@ impl<const N: usize> Default for Accumulator<N> {
 /// arrive.
 const PREAMBLE_IN_ARRIVAL_ORDER: u32 = u32::from_be_bytes(PREAMBLE);
 
+/// The XOR of `bytes`, and whether `needle` is among them, eight bytes at
+/// a time.
+#[inline(always)]
+fn xor_and_find(bytes: &[u8], needle: u8) -> (u8, bool) {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    const HIGHS: u64 = 0x8080_8080_8080_8080;
+    let words = bytes.chunks_exact(8);
+    let rest = words.remainder();
+    let (mut xor, mut zero_bytes) = (0u64, 0u64);
+    for word in words {
+        let w = u64::from_le_bytes(<[u8; 8]>::try_from(word).unwrap_or([0; 8]));
+        xor ^= w;
+        // A byte of `t` is zero where `w` holds the needle; this sets its
+        // high bit (and sets none when no byte is zero).
+        let t = w ^ (ONES * u64::from(needle));
+        zero_bytes |= t.wrapping_sub(ONES) & !t & HIGHS;
+    }
+    let folded = xor ^ (xor >> 32);
+    let folded = folded ^ (folded >> 16);
+    let folded = folded ^ (folded >> 8);
+    let mut x = folded as u8;
+    let mut found = zero_bytes != 0;
+    for &b in rest {
+        x ^= b;
+        found |= b == needle;
+    }
+    (x, found)
+}
+
 /// The preamble byte that extends a partial match of `matched` bytes.
 #[inline(always)]
 fn preamble_byte(matched: usize) -> u8 {
@@ -378,6 +407,10 @@ impl<const N: usize> Accumulator<N> {
     /// completes among them.
     #[inline(always)]
     fn extend(&mut self, chunk: &[u8]) {
+        if chunk.len() > 8 {
+            self.extend_long(chunk);
+            return;
+        }
         let base = self.off + self.len;
         let mut run = self.run;
         let mut window = self.window;
@@ -411,6 +444,45 @@ impl<const N: usize> Accumulator<N> {
         self.run = run;
         self.window = window;
         self.starts = starts;
+    }
+
+    /// [`Accumulator::extend`] for a chunk of more than 8 bytes (a frame's
+    /// body in one piece): copied and XORed a slice at a time, and
+    /// searched for preambles byte by byte only if it holds a preamble's
+    /// last byte.
+    #[inline(never)]
+    fn extend_long(&mut self, chunk: &[u8]) {
+        let base = self.off + self.len;
+        if let Some(dst) = self
+            .buf
+            .as_flattened_mut()
+            .get_mut(base..base + chunk.len())
+        {
+            dst.copy_from_slice(chunk);
+        }
+        let (xor, holds_last) = xor_and_find(chunk, PREAMBLE[3]);
+        if holds_last {
+            let xor_at = self.xor_at.as_flattened_mut();
+            let (mut run, mut window) = (self.run, self.window);
+            for (k, &b) in chunk.iter().enumerate() {
+                run ^= b;
+                window = window << 8 | u32::from(b);
+                if window == PREAMBLE_IN_ARRIVAL_ORDER {
+                    let j = self.len + k + 1 - PREAMBLE.len();
+                    self.starts |= 1u64.wrapping_shl(j as u32);
+                    if let Some(slot) = xor_at.get_mut(self.off + j) {
+                        *slot = run;
+                    }
+                }
+            }
+            self.run = run;
+            self.window = window;
+        } else {
+            self.run ^= xor;
+            let tail = chunk.get(chunk.len().saturating_sub(4)..).unwrap_or(chunk);
+            self.window = tail.iter().fold(self.window, |w, &b| w << 8 | u32::from(b));
+        }
+        self.len += chunk.len();
     }
 
     /// How many of the candidate's last bytes are a preamble's first bytes
@@ -617,6 +689,26 @@ mod tests {
 
     fn cmd(c: Command) -> [u8; 27] {
         CommandFrame::from(c).to_bytes()
+    }
+
+    #[test]
+    fn xor_and_find_agrees_with_bytewise() {
+        let mut x = 0x1234_5678_9abc_def0_u64;
+        for len in 0..70 {
+            for _ in 0..50 {
+                let bytes: Vec<u8> = (0..len)
+                    .map(|_| {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                        // Often the needle and its neighbours.
+                        [0xDE, 0xDD, 0xDF, 0x00, x as u8][(x >> 20) as usize % 5]
+                    })
+                    .collect();
+                let want = (crate::crc::xor8(&bytes), bytes.contains(&0xDE));
+                assert_eq!(xor_and_find(&bytes, 0xDE), want, "{bytes:02x?}");
+            }
+        }
     }
 
     #[test]

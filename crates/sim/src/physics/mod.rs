@@ -13,6 +13,7 @@
 pub mod motor;
 pub mod plant;
 pub mod sensors;
+mod trig;
 pub mod vehicle;
 
 pub use motor::MotorParams;

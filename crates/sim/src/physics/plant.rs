@@ -30,6 +30,7 @@ use roverhat_protocol::command::{CsaGain, Motor};
 
 use crate::physics::motor::{bridge_voltage, DcMotor, MotorParams};
 use crate::physics::sensors::{CurrentSense, Imu, ImuParams, ImuRaw, ImuTruth, Tof, TofParams};
+use crate::physics::trig::SinCosMemo;
 use crate::physics::vehicle::{wrap_angle, Arena, Pose, VehicleParams, GRAVITY};
 
 /// Which side each motor drives (D20): motors 1 and 3 left, 2 and 4 right.
@@ -256,6 +257,7 @@ pub struct Plant {
     imu: Imu,
     tof: Tof,
     current_sense: CurrentSense,
+    trig: SinCosMemo,
 }
 
 impl Plant {
@@ -298,6 +300,7 @@ impl Plant {
             contact: false,
             throttles: [0; 4],
             motors: [DcMotor::new(); 4],
+            trig: SinCosMemo::new(),
         })
     }
 
@@ -334,10 +337,43 @@ impl Plant {
         let total = self.carry_us.saturating_add(us);
         let n = total / step;
         self.carry_us = total % step;
-        for _ in 0..n {
+        for done in 1..=n {
+            let before = self.at_rest_state();
             self.integrate();
             self.time_us = self.time_us.saturating_add(step);
+            if before.is_some() && self.at_rest_state() == before {
+                // A step that changed no bit of the state at rest, with the
+                // throttles held: every step after it is the same step.
+                // Skip to the end (the noise streams are not touched by
+                // stepping, only by sensor reads).
+                let rest = step.saturating_mul(n - done);
+                self.time_us = self.time_us.saturating_add(rest);
+                break;
+            }
         }
+    }
+
+    /// Every bit `integrate` reads or writes, when the rover stands still
+    /// (`None` when it moves: then a step always changes something, and
+    /// the comparison is not worth its cost).
+    fn at_rest_state(&self) -> Option<[u64; 11]> {
+        if self.speed != 0.0 || self.yaw_rate != 0.0 {
+            return None;
+        }
+        let [m0, m1, m2, m3] = self.motors.map(|m| m.current().to_bits());
+        Some([
+            self.pose.x_m.to_bits(),
+            self.pose.y_m.to_bits(),
+            self.pose.heading_rad.to_bits(),
+            self.speed.to_bits(),
+            self.yaw_rate.to_bits(),
+            self.accel.to_bits(),
+            u64::from(self.contact),
+            m0,
+            m1,
+            m2,
+            m3,
+        ])
     }
 
     /// One fixed step: motor currents, body dynamics, friction, walls.
@@ -371,8 +407,7 @@ impl Plant {
 
         // Pose, by the midpoint heading; walls cut the step short.
         let next = self.moved(v, w, 1.0);
-        let vehicle = &self.cfg.vehicle;
-        if vehicle.fits_within(&self.cfg.arena, &next, d.radius) {
+        if self.fits(&next) {
             self.pose = next;
             self.contact = false;
         } else if self.contact {
@@ -383,7 +418,8 @@ impl Plant {
             let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
             for _ in 0..12 {
                 let mid = 0.5 * (lo + hi);
-                if vehicle.fits_within(&self.cfg.arena, &self.moved(v, w, mid), d.radius) {
+                let pose = self.moved(v, w, mid);
+                if self.fits(&pose) {
                     lo = mid;
                 } else {
                     hi = mid;
@@ -399,10 +435,17 @@ impl Plant {
         self.yaw_rate = w;
     }
 
-    fn moved(&self, v: f64, w: f64, fraction: f64) -> Pose {
+    fn fits(&mut self, pose: &Pose) -> bool {
+        let trig = &mut self.trig;
+        self.cfg
+            .vehicle
+            .fits_within_by(&self.cfg.arena, pose, self.d.radius, |x| trig.sin_cos(x))
+    }
+
+    fn moved(&mut self, v: f64, w: f64, fraction: f64) -> Pose {
         let h = self.d.h * fraction;
         let mid = self.pose.heading_rad + 0.5 * w * h;
-        let (s, c) = mid.sin_cos();
+        let (s, c) = self.trig.sin_cos(mid);
         Pose {
             x_m: self.pose.x_m + v * c * h,
             y_m: self.pose.y_m + v * s * h,

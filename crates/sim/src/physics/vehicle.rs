@@ -240,12 +240,24 @@ impl VehicleParams {
 
     /// [`VehicleParams::fits`] with the bounding radius computed once.
     pub(crate) fn fits_within(&self, arena: &Arena, pose: &Pose, r: f64) -> bool {
+        self.fits_within_by(arena, pose, r, f64::sin_cos)
+    }
+
+    /// [`VehicleParams::fits_within`] taking `sin_cos` from the caller
+    /// (the plant's memo of it).
+    pub(crate) fn fits_within_by(
+        &self,
+        arena: &Arena,
+        pose: &Pose,
+        r: f64,
+        sin_cos: impl FnOnce(f64) -> (f64, f64),
+    ) -> bool {
         let (x, y) = (pose.x_m, pose.y_m);
         if x - r >= 0.0 && x + r <= arena.width_m && y - r >= 0.0 && y + r <= arena.height_m {
             return true;
         }
         // Near a wall: check the corners (one sin_cos for all four).
-        let (s, c) = pose.heading_rad.sin_cos();
+        let (s, c) = sin_cos(pose.heading_rad);
         self.corners()
             .iter()
             .all(|&(f, l)| arena.contains((x + f * c - l * s, y + f * s + l * c)))

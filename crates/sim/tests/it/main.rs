@@ -13,5 +13,6 @@
 mod common;
 
 mod determinism;
+mod golden;
 mod serve_e2e;
 mod twin;
