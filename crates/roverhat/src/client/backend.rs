@@ -41,6 +41,8 @@ impl StreamLink {
         self.transport
             .write_all(&CommandFrame::new(id, *mailbox).to_bytes())
             .map_err(io)?;
+        self.transport
+            .expect_reply(roverhat_protocol::frame::RESPONSE_FRAME_LEN);
         loop {
             let n = self.transport.read(&mut self.buf, deadline).map_err(io)?;
             if n == 0 {

@@ -80,6 +80,15 @@ pub trait Transport: Send {
     /// Any I/O error of the link.
     fn discard_input(&mut self) -> io::Result<usize>;
 
+    /// A hint, given after each command is written, that a reply of `len`
+    /// bytes is due. A transport whose bytes trickle in (a UART at its
+    /// baud rate) may use it to wake once for the whole reply instead of
+    /// once a byte; [`Transport::read`] still returns what has come by its
+    /// deadline. The default ignores it.
+    fn expect_reply(&mut self, len: usize) {
+        let _ = len;
+    }
+
     /// A short description for messages, such as `serial /dev/ttyAMA0` or
     /// `tcp 127.0.0.1:7878`.
     fn describe(&self) -> String {
@@ -106,6 +115,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
     fn discard_input(&mut self) -> io::Result<usize> {
         (**self).discard_input()
     }
+    fn expect_reply(&mut self, len: usize) {
+        (**self).expect_reply(len);
+    }
     fn describe(&self) -> String {
         (**self).describe()
     }
@@ -123,6 +135,9 @@ impl<T: Transport + ?Sized> Transport for &mut T {
     }
     fn discard_input(&mut self) -> io::Result<usize> {
         (**self).discard_input()
+    }
+    fn expect_reply(&mut self, len: usize) {
+        (**self).expect_reply(len);
     }
     fn describe(&self) -> String {
         (**self).describe()

@@ -88,6 +88,8 @@ impl SerialBuilder {
             port,
             name: format!("serial {} @{}", self.path, self.baud),
             poll_interval: self.poll_interval,
+            byte_time: byte_time(self.baud),
+            expected: 0,
         })
     }
 }
@@ -123,11 +125,40 @@ fn open_error(path: &str, e: serialport::Error) -> Error {
 }
 
 /// An open serial port.
+///
+/// # System calls per command
+///
+/// A read asks the port for whatever has arrived, which at the wire's
+/// pace is one byte: waking for each of a 39-byte reply costs 39 waits and
+/// 39 reads. After [`Transport::expect_reply`] the port instead waits for
+/// the reply's first byte, then sleeps for the wire time of the rest (10
+/// bits a byte at the baud rate, less a byte and a half and the timer's
+/// slack, so that it wakes before the last byte is due), and reads what
+/// has come: bytes that arrive at once (an unpaced link, a UART's FIFO)
+/// are read in one go with no sleep, and a reply that comes late is waited
+/// for as before, up to the same deadline. Writing does not wait for the
+/// bytes to leave (`tcdrain`): the reply cannot come before they have.
 pub struct SerialTransport {
     port: Box<dyn SerialPort>,
     name: String,
     poll_interval: Duration,
+    /// The wire time of one byte (8N1: 10 bits).
+    byte_time: Duration,
+    /// Bytes of the reply announced by `expect_reply` not yet read.
+    expected: usize,
 }
+
+/// The wire time of one 8N1 byte at `baud` (zero for a zero rate).
+fn byte_time(baud: u32) -> Duration {
+    if baud == 0 {
+        return Duration::ZERO;
+    }
+    Duration::from_nanos(10_000_000_000 / u64::from(baud))
+}
+
+/// What a sleep may overrun (Linux's default timer slack is 50 µs, and
+/// waking takes some more).
+const SLEEP_OVERRUN: Duration = Duration::from_micros(80);
 
 impl std::fmt::Debug for SerialTransport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -179,13 +210,38 @@ fn to_io(e: serialport::Error) -> io::Error {
     io::Error::new(kind, e.description)
 }
 
-impl Transport for SerialTransport {
-    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
-        self.port.write_all(bytes)?;
-        self.port.flush()
+impl SerialTransport {
+    /// Reads the rest of an announced reply: the first bytes as they come,
+    /// then a sleep over the wire time of the rest, then what is there.
+    fn read_reply(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
+        let want = self.expected.min(buf.len());
+        let mut got = self.read_some(buf.get_mut(..want).unwrap_or_default(), deadline)?;
+        while got > 0 && got < want {
+            let missing = u32::try_from(want - got).unwrap_or(u32::MAX);
+            // Wake a byte and a half before the last byte is due.
+            let nap = self
+                .byte_time
+                .checked_mul(missing)
+                .unwrap_or(Duration::MAX)
+                .saturating_sub(self.byte_time * 3 / 2)
+                .saturating_sub(SLEEP_OVERRUN);
+            let now = Instant::now();
+            let wake = (now + nap).min(deadline);
+            if wake > now && nap > self.byte_time {
+                std::thread::sleep(wake - now);
+            }
+            let n = self.read_some(buf.get_mut(got..want).unwrap_or_default(), deadline)?;
+            if n == 0 {
+                break;
+            }
+            got += n;
+        }
+        self.expected = self.expected.saturating_sub(got);
+        Ok(got)
     }
 
-    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
+    /// One wait for input (until `deadline`) and one read of what is there.
+    fn read_some(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
         if buf.is_empty() {
             return Ok(0);
         }
@@ -222,10 +278,34 @@ impl Transport for SerialTransport {
             }
         }
     }
+}
+
+impl Transport for SerialTransport {
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
+        // No `flush`: it is `tcdrain`, which waits until the UART has sent
+        // the bytes (2.3 ms for a command at 115200 baud) and adds a
+        // system call and a wake-up to every command.
+        self.port.write_all(bytes)
+    }
+
+    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
+        if self.expected > 0 {
+            return self.read_reply(buf, deadline);
+        }
+        self.read_some(buf, deadline)
+    }
+
+    fn expect_reply(&mut self, len: usize) {
+        self.expected = len;
+    }
 
     fn discard_input(&mut self) -> io::Result<usize> {
+        self.expected = 0;
         let n = self.port.bytes_to_read().map_err(to_io)?;
-        self.port.clear(ClearBuffer::Input).map_err(to_io)?;
+        // Nothing to throw away, nothing to clear: one system call.
+        if n > 0 {
+            self.port.clear(ClearBuffer::Input).map_err(to_io)?;
+        }
         Ok(usize::try_from(n).unwrap_or(usize::MAX))
     }
 
@@ -319,6 +399,94 @@ mod tests {
         assert_eq!(got, (100..139).collect::<Vec<u8>>());
         let _link = writer.join().unwrap();
         assert_eq!(port.discard_input().unwrap(), 0);
+    }
+
+    /// Sends `answer` from the device end a byte every `gap` (all at once
+    /// for a zero gap), in a thread that hands the link back.
+    fn send_paced(
+        mut link: PtyLink,
+        answer: Vec<u8>,
+        gap: Duration,
+    ) -> std::thread::JoinHandle<PtyLink> {
+        std::thread::spawn(move || {
+            if gap.is_zero() {
+                link.send(0, &answer).unwrap();
+            } else {
+                for &b in &answer {
+                    link.send(0, &[b]).unwrap();
+                    std::thread::sleep(gap);
+                }
+            }
+            link
+        })
+    }
+
+    /// Reads until `want` bytes or a read of nothing; returns the bytes and
+    /// how many reads gave some.
+    fn read_reply(port: &mut SerialTransport, want: usize, deadline: Instant) -> (Vec<u8>, usize) {
+        let mut got = Vec::new();
+        let mut reads = 0;
+        let mut buf = [0u8; 512];
+        while got.len() < want {
+            let n = port.read(&mut buf, deadline).unwrap();
+            if n == 0 {
+                break;
+            }
+            reads += 1;
+            got.extend_from_slice(&buf[..n]);
+        }
+        (got, reads)
+    }
+
+    /// With the reply announced, a reply trickling in at the wire's pace is
+    /// read whole in a few reads (not one a byte), with nothing lost and
+    /// not much later than its last byte; one that comes at once is read
+    /// in one.
+    #[test]
+    fn an_announced_reply_is_read_in_few_wake_ups() {
+        let (link, mut port) = pty_pair();
+        let answer: Vec<u8> = (100..139).collect();
+        port.expect_reply(39);
+        let writer = send_paced(link, answer.clone(), byte_time(115_200));
+        let start = Instant::now();
+        let (got, reads) = read_reply(&mut port, 39, start + Duration::from_secs(2));
+        let took = start.elapsed();
+        let link = writer.join().unwrap();
+        assert_eq!(got, answer);
+        assert!(reads <= 4, "{reads} reads");
+        // 39 bytes take 3.4 ms at 115200 baud (the sender sleeps longer).
+        assert!(took >= Duration::from_micros(3300), "{took:?}");
+
+        port.expect_reply(39);
+        let writer = send_paced(link, answer.clone(), Duration::ZERO);
+        let (got, reads) = read_reply(&mut port, 39, Instant::now() + Duration::from_secs(2));
+        let _link = writer.join().unwrap();
+        assert_eq!(got, answer);
+        assert!(reads <= 2, "{reads} reads");
+    }
+
+    /// A reply shorter than announced gives what came, and the read after
+    /// it gives nothing at its deadline, no later.
+    #[test]
+    fn a_short_reply_ends_at_the_deadline() {
+        let (link, mut port) = pty_pair();
+        port.expect_reply(39);
+        let writer = send_paced(link, vec![7; 10], byte_time(115_200));
+        let start = Instant::now();
+        let deadline = start + Duration::from_millis(60);
+        let (got, _) = read_reply(&mut port, 39, deadline);
+        let took = start.elapsed();
+        let _link = writer.join().unwrap();
+        assert_eq!(got, vec![7; 10]);
+        assert!(took >= Duration::from_millis(60), "{took:?}");
+        assert!(took < Duration::from_secs(1), "{took:?}");
+    }
+
+    #[test]
+    fn byte_times() {
+        assert_eq!(byte_time(115_200), Duration::from_nanos(86_805));
+        assert_eq!(byte_time(0), Duration::ZERO);
+        assert_eq!(byte_time(1), Duration::from_secs(10));
     }
 
     #[test]
