@@ -586,10 +586,8 @@ macro_rules! typed_accumulator {
             /// Feeds `input`; see [`Accumulator::feed`].
             #[inline]
             pub fn feed<'a>(&mut self, input: &'a [u8]) -> Feed<'a, $frame> {
-                self.inner.feed(input).map(|bytes| {
-                    // A checksum-valid frame of the right length always parses.
-                    <$frame>::parse(&bytes).unwrap_or_else(|_| Default::default())
-                })
+                // The accumulator checked preamble and checksum already.
+                self.inner.feed(input).map(|bytes| <$frame>::from_checked(&bytes))
             }
 
             /// Feeds `input` that arrived at `now_us`; see
@@ -597,7 +595,7 @@ macro_rules! typed_accumulator {
             pub fn feed_at<'a>(&mut self, now_us: u64, input: &'a [u8]) -> Feed<'a, $frame> {
                 self.inner
                     .feed_at(now_us, input)
-                    .map(|bytes| <$frame>::parse(&bytes).unwrap_or_else(|_| Default::default()))
+                    .map(|bytes| <$frame>::from_checked(&bytes))
             }
 
             /// Expires a stale partial frame; see [`Accumulator::poll_timeout`].

@@ -119,15 +119,20 @@ impl CommandFrame {
     /// # Errors
     /// [`Error::Length`], [`Error::Preamble`] or [`Error::Crc`].
     pub fn parse(bytes: &[u8]) -> Result<CommandFrame, Error> {
-        let frame = check::<COMMAND_FRAME_LEN>(bytes)?;
+        check::<COMMAND_FRAME_LEN>(bytes).map(CommandFrame::from_checked)
+    }
+
+    /// The fields of a frame whose preamble and checksum are known good
+    /// (the accumulator checked them as the bytes came in).
+    pub(crate) fn from_checked(frame: &[u8; COMMAND_FRAME_LEN]) -> CommandFrame {
         let mut mailbox = [0u8; MAILBOX_LEN];
         if let Some(src) = frame.get(field::MAILBOX) {
             mailbox.copy_from_slice(src);
         }
-        Ok(CommandFrame {
+        CommandFrame {
             command_id: CommandId::from(u16_at(frame, field::ID.start)),
             mailbox,
-        })
+        }
     }
 
     /// Decodes the mailbox into a typed command.
@@ -257,12 +262,17 @@ impl ResponseFrame {
     /// # Errors
     /// [`Error::Length`], [`Error::Preamble`] or [`Error::Crc`].
     pub fn parse(bytes: &[u8]) -> Result<ResponseFrame, Error> {
-        let frame = check::<RESPONSE_FRAME_LEN>(bytes)?;
-        Ok(ResponseFrame {
+        check::<RESPONSE_FRAME_LEN>(bytes).map(ResponseFrame::from_checked)
+    }
+
+    /// The fields of a frame whose preamble and checksum are known good
+    /// (the accumulator checked them as the bytes came in).
+    pub(crate) fn from_checked(frame: &[u8; RESPONSE_FRAME_LEN]) -> ResponseFrame {
+        ResponseFrame {
             command_id: CommandId::from(u16_at(frame, field::ID.start)),
             code: ResponseCode::from(u16_at(frame, field::CODE.start)),
             sensors: SensorBlock::from_bytes(frame.get(field::SENSORS).unwrap_or(&[])),
-        })
+        }
     }
 
     /// The frame's 39 bytes, checksum included.
