@@ -2,7 +2,8 @@
 //! every response byte (sensor samples included) and the plant's pose,
 //! speed and yaw rate to the bit, every 10 ms of virtual time for two
 //! minutes of driving straight, turning, spinning, stopping and pushing
-//! against the walls. A change to the plant or its stepping that alters a
+//! against the walls, and with the two motors of a side at different
+//! throttles. A change to the plant or its stepping that alters a
 //! single bit of what the twin computes changes the digest; a change that
 //! only makes it faster does not.
 
@@ -38,6 +39,8 @@ fn throttles(k: u64) -> [i8; 4] {
         12 => [t(5); 4],
         13 => [t(30), t(90), t(30), t(90)],
         14 => [t(-45), t(-45), t(-45), t(-45)],
+        // Partners on one side at different throttles.
+        15 if k % 32 == 15 => [t(70), t(0), t(30), t(-10)],
         _ => [0; 4],
     }
 }
@@ -89,7 +92,7 @@ fn seeded_run_digest_is_unchanged() {
     let (b, _) = digest(3);
     assert_eq!(
         [a, b],
-        [2010266001226042434, 7233399259644831222],
+        [15531880487941045995, 5987632636368498079],
         "the twin computes something else than it did: if that is meant, say why and update"
     );
 }
