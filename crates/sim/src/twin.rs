@@ -426,7 +426,12 @@ impl Twin {
             let now = self.now;
             match out {
                 Output::Uart(bytes) => {
-                    if let Ok(r) = ResponseFrame::parse(&bytes) {
+                    // Parsed for the trace alone: not without one.
+                    if let Some(r) = self
+                        .tracing()
+                        .then(|| ResponseFrame::parse(&bytes).ok())
+                        .flatten()
+                    {
                         self.trace_event(
                             now,
                             &TraceEvent::Response {
