@@ -1,19 +1,20 @@
-//! Feeds 64 KiB of one kind of input through an accumulator N times, for
-//! counting instructions under callgrind (time per byte without the
+//! Feeds 1 KiB of one kind of input through a fresh accumulator N times,
+//! for counting instructions under callgrind (time per byte without the
 //! machine's load).
 //!
 //! `cargo xtask bench` runs it under `valgrind --tool=callgrind` with N = 0
-//! and N = 10 and divides the difference of the totals by 10 x 65536, the
-//! instructions per byte:
+//! and N = 1000 and divides the difference of the totals by 1000, the
+//! instructions per KiB:
 //!
 //! ```text
 //! cargo build --release -p roverhat-protocol --example callgrind_accumulator
-//! valgrind --tool=callgrind target/release/examples/callgrind_accumulator 10 preambles command
+//! valgrind --tool=callgrind target/release/examples/callgrind_accumulator 1000 preambles_command
 //! ```
 //!
-//! Arguments: `N (noise | preambles | valid) (command | response)`: seeded
-//! random bytes; `EF BE AD DE` repeated (a false candidate every 4 bytes,
-//! D3); valid frames back to back.
+//! Arguments: `N KIND_ACCUMULATOR`, the kind `noise` (seeded random bytes),
+//! `preambles` (`EF BE AD DE` repeated: a false candidate every 4 bytes,
+//! D3) or `valid` (valid frames back to back), the accumulator `command` or
+//! `response`: `noise_command`, `preambles_response`, ...
 
 use std::hint::black_box;
 use std::process::ExitCode;
@@ -23,7 +24,7 @@ use roverhat_protocol::command::{Command, Throttle};
 use roverhat_protocol::frame::{CommandFrame, ResponseFrame, SensorBlock, PREAMBLE};
 use roverhat_protocol::{CommandId, ResponseCode};
 
-const LEN: usize = 64 * 1024;
+const LEN: usize = 1024;
 
 /// The same splitmix64 stream as the divan benchmark's noise.
 fn noise() -> Vec<u8> {
@@ -88,20 +89,19 @@ macro_rules! drain {
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n = args.first().and_then(|a| a.parse::<u64>().ok());
-    let kind = args.get(1).map_or("noise", String::as_str);
-    let response = match args.get(2).map_or("command", String::as_str) {
-        "command" => Some(false),
-        "response" => Some(true),
-        _ => None,
+    let which = args.get(1).map_or("noise_command", String::as_str);
+    let (kind, response) = match which.rsplit_once('_') {
+        Some((kind, "command")) => (kind, Some(false)),
+        Some((kind, "response")) => (kind, Some(true)),
+        _ => (which, None),
     };
+    let usage = "usage: callgrind_accumulator N (noise | preambles | valid)_(command | response)";
     let (Some(n), Some(response)) = (n, response) else {
-        eprintln!(
-            "usage: callgrind_accumulator N (noise | preambles | valid) (command | response)"
-        );
+        eprintln!("{usage}");
         return ExitCode::from(2);
     };
     let Some(bytes) = input(kind, response) else {
-        eprintln!("unknown input {kind:?}: noise, preambles or valid");
+        eprintln!("{usage}");
         return ExitCode::from(2);
     };
     let mut events = 0;

@@ -50,7 +50,59 @@ const FIRMWARE: Example = Example {
     ],
 };
 
-const EXAMPLES: [&Example; 2] = [&DECODE, &FIRMWARE];
+const ACCUMULATOR: Example = Example {
+    name: "callgrind_accumulator",
+    package: "roverhat-protocol",
+    operation: "accumulator: 1 KiB fed, events drained",
+    inputs: &[
+        ("noise_command", "`CommandAccumulator`, random bytes"),
+        (
+            "preambles_command",
+            "`CommandAccumulator`, `EF BE AD DE` repeated: a rejected candidate every 4 bytes (D3)",
+        ),
+        (
+            "valid_command",
+            "`CommandAccumulator`, valid frames back to back",
+        ),
+        ("noise_response", "`ResponseAccumulator`, random bytes"),
+        (
+            "preambles_response",
+            "`ResponseAccumulator`, `EF BE AD DE` repeated",
+        ),
+        (
+            "valid_response",
+            "`ResponseAccumulator`, valid frames back to back",
+        ),
+    ],
+};
+
+const EXAMPLES: [&Example; 3] = [&DECODE, &FIRMWARE, &ACCUMULATOR];
+
+impl Figures {
+    /// Instructions per operation of one example's input.
+    pub fn per_op(&self, example: &str, input: &str) -> Option<f64> {
+        self.rows
+            .iter()
+            .find(|r| r.example == example && r.input == input)
+            .map(|r| r.per_op(self.n))
+    }
+
+    /// Of each accumulator, noise's instructions over back-to-back
+    /// preambles': the throughput ratio the machine's load cannot touch.
+    pub fn accumulator_ratios(&self) -> Vec<(&'static str, f64)> {
+        [
+            ("command", "CommandAccumulator"),
+            ("response", "ResponseAccumulator"),
+        ]
+        .into_iter()
+        .filter_map(|(acc, name)| {
+            let noise = self.per_op(ACCUMULATOR.name, &format!("noise_{acc}"))?;
+            let pre = self.per_op(ACCUMULATOR.name, &format!("preambles_{acc}"))?;
+            (pre > 0.0).then(|| (name, noise / pre))
+        })
+        .collect()
+    }
+}
 
 /// The inputs a run measures, by example.
 fn inputs(quick: bool, ex: &Example) -> Vec<&'static str> {
@@ -58,13 +110,16 @@ fn inputs(quick: bool, ex: &Example) -> Vec<&'static str> {
     if !quick {
         return all;
     }
-    // The headline runs: the largest decode, the motor command.
-    let keep = if ex.name == DECODE.name {
-        "set_all_finite"
+    // The headline runs: the largest decode, the motor command, the
+    // accumulator's worst case and its denominator.
+    let keep: &[&str] = if ex.name == DECODE.name {
+        &["set_all_finite"]
+    } else if ex.name == ACCUMULATOR.name {
+        &["noise_response", "preambles_response"]
     } else {
-        "set_motor1"
+        &["set_motor1"]
     };
-    all.into_iter().filter(|n| *n == keep).collect()
+    all.into_iter().filter(|n| keep.contains(n)).collect()
 }
 
 /// One measured operation.

@@ -11,12 +11,14 @@
 //! | section | what it measures |
 //! |---|---|
 //! | `machine` | nproc, CPU, rustc, load, git revision |
+//! | `goals` | each figure of the performance goals beside its goal (from the other sections' figures) |
 //! | `accumulators` | frame accumulator MB/s on four inputs at 64 KiB and 1 MiB (divan) |
 //! | `firmware_core` | commands per second through the firmware core (divan) |
 //! | `callgrind` | instructions per decode and per firmware command (valgrind) |
 //! | `uart_sim` | commands per second through `rover sim --baud 115200` on a pty, SDK and pyserial clients, against the D23 wire limit |
 //! | `pyserial_peer` | `bench/pyserial_ping.py` (venv from `bench/requirements.txt`) beside the SDK, same run |
 //! | `host_overhead` | round trips and CPU per command without pacing |
+//! | `syscalls` | system calls per command of the SDK and pyserial, paced and unpaced (`strace -c`) |
 //! | `sim_speed` | virtual over real time of the twin unpaced (`twin_speed`) |
 //! | `footprint` | flash and RAM on `thumbv7em-none-eabihf` of the minimal board and the QEMU board image (as `cargo xtask footprint`) |
 //! | `qemu` | `rover ping` against the board image on QEMU `mps2-an386` beside the twin, unpaced and at 115200 baud |
@@ -47,6 +49,7 @@ mod divan;
 mod firmware_core;
 mod fleet;
 mod footprint;
+mod goals;
 mod host_overhead;
 mod link;
 mod machine;
@@ -57,6 +60,7 @@ mod pyserial_peer;
 mod python;
 mod qemu;
 mod sim_speed;
+mod syscalls;
 mod twin;
 mod uart_sim;
 
@@ -67,14 +71,16 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// The sections, in report order.
-pub const SECTIONS: [&str; 13] = [
+pub const SECTIONS: [&str; 15] = [
     "machine",
+    "goals",
     "accumulators",
     "firmware_core",
     "callgrind",
     "uart_sim",
     "pyserial_peer",
     "host_overhead",
+    "syscalls",
     "sim_speed",
     "footprint",
     "qemu",
@@ -178,6 +184,9 @@ pub struct Report {
     pub paced: Option<Measured<link::Set>>,
     /// The twin without pacing (host_overhead).
     pub unpaced: Option<Measured<link::Set>>,
+    /// System calls per command.
+    #[serde(default)]
+    pub syscalls: Option<Measured<syscalls::Figures>>,
     /// The twin's speed factor.
     pub sim_speed: Option<Measured<sim_speed::Figures>>,
     /// Firmware flash and RAM, both images.
@@ -319,6 +328,7 @@ pub fn merge(earlier: Report, fresh: Report) -> Report {
             earlier.paced,
         ),
         unpaced: pick(ran(&["host_overhead"]), fresh.unpaced, earlier.unpaced),
+        syscalls: pick(ran(&["syscalls"]), fresh.syscalls, earlier.syscalls),
         sim_speed: pick(ran(&["sim_speed"]), fresh.sim_speed, earlier.sim_speed),
         footprint: pick(ran(&["footprint"]), fresh.footprint, earlier.footprint),
         qemu: pick(ran(&["qemu"]), fresh.qemu, earlier.qemu),
@@ -343,7 +353,9 @@ fn select(only: &[String]) -> Result<Vec<String>> {
     }
     Ok(SECTIONS
         .iter()
-        .filter(|s| only.is_empty() || **s == "machine" || only.iter().any(|o| o == *s))
+        .filter(|s| {
+            only.is_empty() || ["machine", "goals"].contains(*s) || only.iter().any(|o| o == *s)
+        })
         .map(|s| (*s).to_string())
         .collect())
 }
@@ -372,6 +384,7 @@ fn measure(args: &Args, sections: Vec<String>) -> Result<Report> {
         callgrind: None,
         paced: None,
         unpaced: None,
+        syscalls: None,
         sim_speed: None,
         footprint: None,
         qemu: None,
@@ -390,7 +403,7 @@ fn measure(args: &Args, sections: Vec<String>) -> Result<Report> {
 
 fn measure_one(ctx: &mut Ctx, r: &mut Report, section: &str) -> Result<()> {
     match section {
-        "machine" => {}
+        "machine" | "goals" => {}
         "accumulators" => r.accumulators = Some(accumulators::measure(ctx)?),
         "firmware_core" => r.firmware_core = Some(firmware_core::measure(ctx)?),
         "callgrind" => r.callgrind = Some(callgrind::measure(ctx)?),
@@ -400,6 +413,7 @@ fn measure_one(ctx: &mut Ctx, r: &mut Report, section: &str) -> Result<()> {
             }
         }
         "host_overhead" => r.unpaced = Some(link::measure(ctx, link::Setting::Unpaced)?),
+        "syscalls" => r.syscalls = Some(syscalls::measure(ctx)?),
         "sim_speed" => r.sim_speed = Some(sim_speed::measure(ctx)?),
         "footprint" => r.footprint = Some(footprint::measure(ctx)?),
         "qemu" => r.qemu = Some(qemu::measure(ctx)?),
@@ -436,6 +450,7 @@ pub fn render(r: &Report) -> String {
     for name in &r.sections {
         s.push_str(&match name.as_str() {
             "machine" => machine::render(&r.machine, r.quick),
+            "goals" => goals::render(r),
             "accumulators" => section(
                 accumulators::TITLE,
                 r.accumulators.as_ref(),
@@ -458,6 +473,7 @@ pub fn render(r: &Report) -> String {
                 r.unpaced.as_ref(),
                 host_overhead::render,
             ),
+            "syscalls" => section(syscalls::TITLE, r.syscalls.as_ref(), syscalls::render),
             "sim_speed" => section(sim_speed::TITLE, r.sim_speed.as_ref(), sim_speed::render),
             "footprint" => section(footprint::TITLE, r.footprint.as_ref(), footprint::render),
             "qemu" => section(qemu::TITLE, r.qemu.as_ref(), qemu::render),

@@ -95,6 +95,27 @@ pub fn report() -> Report {
         })),
         paced: Some(Measured::Measured(link::tests::paced())),
         unpaced: Some(Measured::Measured(unpaced)),
+        syscalls: Some(Measured::Measured(syscalls::Figures {
+            strace: "strace -- version 6.1".into(),
+            counts: vec![
+                syscalls::Count {
+                    client: link::Client::Sdk,
+                    baud: Some(115_200),
+                    count: 500,
+                    answered: 500,
+                    per_command: 8.0,
+                    by_call: vec![("ppoll".into(), 3.0), ("read".into(), 2.0)],
+                },
+                syscalls::Count {
+                    client: link::Client::Pyserial,
+                    baud: Some(115_200),
+                    count: 500,
+                    answered: 500,
+                    per_command: 80.0,
+                    by_call: vec![("pselect6".into(), 40.0), ("read".into(), 39.0)],
+                },
+            ],
+        })),
         sim_speed: Some(Measured::Measured(sim_speed::Figures {
             virtual_s: 600,
             factor: 7146.0,
@@ -148,12 +169,14 @@ fn sections_come_in_report_order() {
         headings,
         [
             "## Machine",
+            "## Goals",
             "## Frame accumulator throughput",
             "## Firmware core on the host",
             "## Instruction counts (callgrind)",
             "## UART throughput through the simulator at 115200 baud",
             "## pyserial peer client",
             "## Host overhead (no baud pacing)",
+            "## System calls per command",
             "## Simulator speed factor",
             "## Firmware footprint",
             "## The firmware on an emulated board (QEMU mps2-an386)",
@@ -328,7 +351,7 @@ fn sections_are_selected_in_report_order() {
     assert_eq!(select(&[]).unwrap().len(), SECTIONS.len());
     assert_eq!(
         select(&["footprint".into(), "callgrind".into()]).unwrap(),
-        ["machine", "callgrind", "footprint"]
+        ["machine", "goals", "callgrind", "footprint"]
     );
     assert!(select(&["nope".into()]).is_err());
 }
