@@ -2,12 +2,12 @@
 //!
 //! - `noise`: seeded random bytes, the cost of hunting for a preamble;
 //! - `valid`: well-formed frames back to back, the cost of the happy path;
-//! - `preambles`: `EF BE AD DE` repeated, the worst case of D3's rescan
-//!   (every 4 bytes complete a false candidate, which is checked and
-//!   rescanned);
+//! - `preambles`: `EF BE AD DE` repeated, the worst case of D3's
+//!   resynchronisation (every 4 bytes complete a false candidate, which is
+//!   checked and dropped, the next one starting inside it);
 //! - `near_valid`: a preamble and a body with a wrong checksum, each
 //!   overlapped by a real frame that starts inside the false candidate, so
-//!   every real frame is found only by the rescan.
+//!   every real frame is found only by the resynchronisation.
 //!
 //! Each kind runs at 64 KiB and 1 MiB: equal MB/s at both sizes means the
 //! time per byte is constant. `cargo xtask bench` runs this and writes the

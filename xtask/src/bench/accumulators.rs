@@ -14,7 +14,7 @@ pub const KINDS: [(&str, &str); 4] = [
     ("valid_frames", "valid frames back to back"),
     (
         "preambles_back_to_back",
-        "`EF BE AD DE` repeated: a false candidate every 4 bytes, rejected and rescanned (D3)",
+        "`EF BE AD DE` repeated: a false candidate every 4 bytes, rejected, the next one starting inside it (D3)",
     ),
     (
         "near_valid_overlapped",

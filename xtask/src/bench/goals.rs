@@ -157,5 +157,74 @@ pub fn render(r: &Report) -> String {
         }
     }
     s.push_str(&t.render());
+    s.push_str(&md::para(
+        "What each change of this round bought, measured when it was made, before and \
+         after in one session (instruction counts where they apply, since other builds \
+         shared the machine):",
+    ));
+    for note in NOTES {
+        s.push_str(&format!("- {note}\n"));
+    }
+    s.push('\n');
     s
 }
+
+/// What each change bought, as measured when it was made (before and after
+/// in one session, the command given).
+const NOTES: [&str; 6] = [
+    "Accumulators: a rejected candidate is not rescanned. Where each preamble ends \
+     inside a candidate (a bit per offset) and the running XOR there are noted as the \
+     bytes arrive, so the next candidate is found by `trailing_zeros` and checked by one \
+     XOR, and the buffer (two frames long) moves by an offset, not by copying; frame \
+     bodies are XORed and searched eight bytes at a time; the typed accumulators do \
+     not check a checked frame again. Instructions a byte (`callgrind_accumulator`, \
+     `CommandAccumulator` / `ResponseAccumulator`): back-to-back preambles 51.0 / 82.0 \
+     to 38.8 / 38.7, noise 21.0 / 20.0 to 11.0 / 11.0, valid frames 21.4 / 19.2 to \
+     17.0 / 12.4. Divan, same session, 1 MiB, fastest sample: back-to-back preambles \
+     208 / 158 MB/s to 536 / 512 MB/s, noise 1.16 / 1.24 GB/s to 1.95 / 1.95 GB/s. The \
+     growth from 64 KiB to 1 MiB fell from 49 % to under 10 %. The ratio to noise moved \
+     less than the throughput because the noise path (the preamble hunt, now a loop \
+     over the slice with the state in registers) sped up too. D3 is unchanged: \
+     `crates/protocol/tests/it/d3_previous.rs` checks every event, rest, counter and \
+     partial frame against the previous implementation.",
+    "Twin: a one-entry memo of `sin_cos` (the heading does not change while the rover \
+     drives straight, stands or pushes a wall) and, at rest, a step that changes no bit \
+     of the state ends the run of steps (every later step would be the same). \
+     `valgrind --tool=callgrind twin_speed 60`: 69.2 million instructions before, 59.6 \
+     after the memo, 50.6 after the skip, 47.6 with the accumulator and trace-parse \
+     changes: 0.69 of before. `twin_speed 600`, best of 8 alternating runs, one session: \
+     6945x before, 9075x after. Every bit is kept: `crates/sim/tests/it/golden.rs` holds \
+     a digest of every response byte and the plant's pose, speed and yaw rate every \
+     10 ms of two seeded two-minute runs, taken before the change, and a seeded trace \
+     (`rover sim --trace`) compared equal byte for byte.",
+    "Tried and dropped: stepping the second motor of a side only when it differs from \
+     the first (the divisions halve) bought nothing measurable; the plant's step is a \
+     chain of dependent divisions that no exact rewrite shortens.",
+    "SDK serial transport: after a command the client announces the reply's length \
+     (`Transport::expect_reply`); the port waits for its first byte, lets the wire \
+     time of the rest go by less a byte and a half and the timer's slack, then reads what has \
+     come, so a reply paced a byte at a time costs three wake-ups, not 39; bytes that \
+     come at once are read at once. Writes no longer `tcdrain`, and input is cleared \
+     only when there is some. `strace -f -c`, per command: paced 35.2 to 8.2 system \
+     calls (strace itself slows the old per-byte loop, which makes about 80 without \
+     it), unpaced 7.0 to 5.0. CPU per command over the paced twin, same session: 220 to \
+     460 µs before, 60 to 90 µs after, pyserial 310 to 470 µs; the median round trip \
+     unchanged (5.835 to 5.855 ms before, 5.830 to 6.005 ms after, load-dependent).",
+    "Unpaced, the SDK needs five calls (clear check, wait for room, write, wait, read) \
+     where pyserial makes four: both are bound by system calls there, so the 0.2 goal is \
+     out of reach without leaving `serialport` (its read and write each poll first; an \
+     own descriptor would save one call, the clear check another).",
+    "UART gap, per round trip over the 66-byte wire time, with `perf trace -a -e \
+     read,write` timestamps on the twin and the client (tracing inflates every part; \
+     300 paced NOPs): client write to the twin reading it 130 µs median, the twin's \
+     first answer byte 147 µs later than 27 byte times after that, its last byte 30 µs \
+     later than 38 byte times after its first, the client holding the last byte 85 µs \
+     after the twin wrote it. Untraced, the same run's figures split it: the unpaced \
+     median round trip (two pty hops, the serve loop, the firmware, two wake-ups) is \
+     71 µs of the paced median's 117 µs over the wire, the rest is the twin's pacing. \
+     The client's share is now one wake-up at the last byte. The twin's is its serve \
+     loop: it starts a command's 27 byte times when it reads the bytes, not when they \
+     were written, and it waits with `poll` in whole milliseconds, which is 0 below \
+     1 ms, so it polls without pause between bytes (its CPU per wall second, above, is about 1): \
+     both in `crates/sim/src/serve` and `link`, left as they are here.",
+];
