@@ -160,7 +160,7 @@ impl Rover {
         let rto = transport.adaptive_timeout().map(RtoEstimator::new);
         let mut rover = Rover::from_backend(Backend::Stream(StreamLink {
             transport: Box::new(transport),
-            acc: ResponseAccumulator::new(),
+            acc: Box::new(ResponseAccumulator::new()),
             seen: accumulator::Stats::default(),
             buf: vec![0; 512],
         }));

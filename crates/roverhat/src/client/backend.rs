@@ -13,7 +13,9 @@ pub(crate) struct Answer {
 
 pub(crate) struct StreamLink {
     pub(crate) transport: Box<dyn Transport>,
-    pub(crate) acc: ResponseAccumulator,
+    // Boxed: two frames of room and their XORs make the accumulator the
+    // largest part of the link (`clippy::large_enum_variant`).
+    pub(crate) acc: Box<ResponseAccumulator>,
     pub(crate) seen: accumulator::Stats,
     pub(crate) buf: Vec<u8>,
 }
