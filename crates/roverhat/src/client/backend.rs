@@ -13,7 +13,9 @@ pub(crate) struct Answer {
 
 pub(crate) struct StreamLink {
     pub(crate) transport: Box<dyn Transport>,
-    pub(crate) acc: ResponseAccumulator,
+    // Boxed: two frames of room and their XORs make the accumulator the
+    // largest part of the link (`clippy::large_enum_variant`).
+    pub(crate) acc: Box<ResponseAccumulator>,
     pub(crate) seen: accumulator::Stats,
     pub(crate) buf: Vec<u8>,
 }
@@ -41,6 +43,8 @@ impl StreamLink {
         let frame = CommandFrame::new(id, *mailbox).to_bytes();
         self.transport.write_all(&frame).map_err(io)?;
         tracing::trace!(bytes = %Hex(&frame), "wrote");
+        self.transport
+            .expect_reply(roverhat_protocol::frame::RESPONSE_FRAME_LEN);
         loop {
             let n = self.transport.read(&mut self.buf, deadline).map_err(io)?;
             if n == 0 {

@@ -13,6 +13,7 @@
 mod common;
 
 mod determinism;
+mod golden;
 #[cfg(feature = "hci")]
 mod hci_reset;
 mod pose_trace;

@@ -1,0 +1,230 @@
+//! The performance goals, each figure beside its goal, computed from the
+//! other sections' figures (nothing is measured here). Every ratio is
+//! between two figures of one section, so of one run.
+
+use super::link::Client;
+use super::md::{self, f, verdict, Table};
+use super::{accumulators, uart_sim, wire, Measured, Report};
+
+/// The section's heading.
+pub const TITLE: &str = "Goals";
+
+/// The SDK's CPU per command against pyserial's, at most.
+pub const CPU_GOAL: f64 = 0.2;
+/// The slowest accumulator input against noise, at least.
+pub const ACCUMULATOR_GOAL: f64 = 0.5;
+/// The twin's speed factor, at least.
+pub const SPEED_GOAL: f64 = 10_000.0;
+
+fn measured<T>(m: Option<&Measured<T>>) -> Option<&T> {
+    match m {
+        Some(Measured::Measured(t)) => Some(t),
+        _ => None,
+    }
+}
+
+/// The section.
+pub fn render(r: &Report) -> String {
+    let mut s = md::heading(TITLE);
+    s.push_str(&md::para(
+        "Each figure beside its goal, from the sections below (a ratio is always between \
+         two figures of one section, measured in one run; \"not measured\" when that \
+         section did not run).",
+    ));
+    let mut t = Table::new(&["figure", "value", "goal", ""]);
+    let none = || "not measured".to_string();
+
+    for (name, set) in [
+        ("paced pty at 115200", measured(r.paced.as_ref())),
+        ("unpaced", measured(r.unpaced.as_ref())),
+    ] {
+        let cpu = |c| set.and_then(|s| s.stats(c)).and_then(|st| st.cpu_us);
+        let row = match (cpu(Client::Sdk), cpu(Client::Pyserial)) {
+            (Some(a), Some(b)) if b > 0.0 => [
+                format!("{} µs ({} µs pyserial): {}", f(a, 1), f(b, 1), f(a / b, 2)),
+                verdict(a / b <= CPU_GOAL).to_string(),
+            ],
+            _ => [none(), String::new()],
+        };
+        t.row([
+            format!("SDK CPU per command, {name}, of pyserial's"),
+            row[0].clone(),
+            format!("<= {CPU_GOAL}"),
+            row[1].clone(),
+        ]);
+    }
+
+    if let Some(sys) = measured(r.syscalls.as_ref()) {
+        for baud in [Some(wire::BAUD), None] {
+            let get = |c: Client| {
+                sys.counts
+                    .iter()
+                    .find(|x| x.client == c && x.baud == baud)
+                    .map(|x| x.per_command)
+            };
+            if let (Some(a), Some(b)) = (get(Client::Sdk), get(Client::Pyserial)) {
+                t.row([
+                    format!(
+                        "system calls per command, {}",
+                        if baud.is_some() { "paced" } else { "unpaced" }
+                    ),
+                    format!("SDK {}, pyserial {}", f(a, 1), f(b, 1)),
+                    "the fewest a request/response needs".to_string(),
+                    String::new(),
+                ]);
+            }
+        }
+    } else {
+        t.row([
+            "system calls per command".to_string(),
+            none(),
+            String::new(),
+            String::new(),
+        ]);
+    }
+
+    match measured(r.sim_speed.as_ref()) {
+        Some(sp) => t.row([
+            format!("twin speed, `twin_speed {}`", sp.virtual_s),
+            format!("{}x", f(sp.factor, 0)),
+            format!(">= {}x", f(SPEED_GOAL, 0)),
+            verdict(sp.factor >= SPEED_GOAL).to_string(),
+        ]),
+        None => t.row([
+            "twin speed".to_string(),
+            none(),
+            String::new(),
+            String::new(),
+        ]),
+    };
+
+    match measured(r.accumulators.as_ref()).and_then(accumulators::Figures::slowest) {
+        Some((ratio, kind, acc)) => t.row([
+            "accumulator, slowest input against noise (1 MiB)".to_string(),
+            format!("{} (`{kind}`, `{acc}`)", f(ratio, 2)),
+            format!(">= {ACCUMULATOR_GOAL}"),
+            verdict(ratio >= ACCUMULATOR_GOAL).to_string(),
+        ]),
+        None => t.row([
+            "accumulator, slowest input against noise".to_string(),
+            none(),
+            String::new(),
+            String::new(),
+        ]),
+    };
+
+    if let Some(cg) = measured(r.callgrind.as_ref()) {
+        for (acc, ratio) in cg.accumulator_ratios() {
+            t.row([
+                format!("the same by instructions (callgrind), `{acc}`"),
+                f(ratio, 2),
+                format!(">= {ACCUMULATOR_GOAL}"),
+                verdict(ratio >= ACCUMULATOR_GOAL).to_string(),
+            ]);
+        }
+    }
+
+    match measured(r.paced.as_ref()).and_then(|s| s.stats(Client::Sdk)) {
+        Some(st) => {
+            let frac = st.rate / wire::rate();
+            t.row([
+                "UART fraction of the wire limit (SDK)".to_string(),
+                f(frac, 3),
+                format!(">= {}", uart_sim::GOAL),
+                verdict(frac >= uart_sim::GOAL).to_string(),
+            ]);
+            if let Some(p50) = st.med_p50 {
+                let p50_frac = wire::us() / (p50 * 1e3);
+                t.row([
+                    "the same, by the median round trip".to_string(),
+                    format!(
+                        "{} ({} µs over the wire)",
+                        f(p50_frac, 3),
+                        f(p50 * 1e3 - wire::us(), 1)
+                    ),
+                    format!(">= {}", uart_sim::GOAL),
+                    verdict(p50_frac >= uart_sim::GOAL).to_string(),
+                ]);
+            }
+        }
+        None => {
+            t.row([
+                "UART fraction of the wire limit".to_string(),
+                none(),
+                String::new(),
+                String::new(),
+            ]);
+        }
+    }
+    s.push_str(&t.render());
+    s.push_str(&md::para(
+        "What each change of this round bought, measured when it was made, before and \
+         after in one session (instruction counts where they apply, since other builds \
+         shared the machine):",
+    ));
+    for note in NOTES {
+        s.push_str(&format!("- {note}\n"));
+    }
+    s.push('\n');
+    s
+}
+
+/// What each change bought, as measured when it was made (before and after
+/// in one session, the command given).
+const NOTES: [&str; 6] = [
+    "Accumulators: a rejected candidate is not rescanned. Where each preamble ends \
+     inside a candidate (a bit per offset) and the running XOR there are noted as the \
+     bytes arrive, so the next candidate is found by `trailing_zeros` and checked by one \
+     XOR, and the buffer (two frames long) moves by an offset, not by copying; frame \
+     bodies are XORed and searched eight bytes at a time; the typed accumulators do \
+     not check a checked frame again. Instructions a byte (`callgrind_accumulator`, \
+     `CommandAccumulator` / `ResponseAccumulator`): back-to-back preambles 51.0 / 82.0 \
+     to 38.8 / 38.7, noise 21.0 / 20.0 to 11.0 / 11.0, valid frames 21.4 / 19.2 to \
+     17.0 / 12.4. Divan, same session, 1 MiB, fastest sample: back-to-back preambles \
+     208 / 158 MB/s to 536 / 512 MB/s, noise 1.16 / 1.24 GB/s to 1.95 / 1.95 GB/s. The \
+     growth from 64 KiB to 1 MiB fell from 49 % to under 10 %. The ratio to noise moved \
+     less than the throughput because the noise path (the preamble hunt, now a loop \
+     over the slice with the state in registers) sped up too. D3 is unchanged: \
+     `crates/protocol/tests/it/d3_previous.rs` checks every event, rest, counter and \
+     partial frame against the previous implementation.",
+    "Twin: a one-entry memo of `sin_cos` (the heading does not change while the rover \
+     drives straight, stands or pushes a wall) and, at rest, a step that changes no bit \
+     of the state ends the run of steps (every later step would be the same). \
+     `valgrind --tool=callgrind twin_speed 60`: 69.2 million instructions before, 59.6 \
+     after the memo, 50.6 after the skip, 47.6 with the accumulator and trace-parse \
+     changes: 0.69 of before. `twin_speed 600`, best of 8 alternating runs, one session: \
+     6945x before, 9075x after. Every bit is kept: `crates/sim/tests/it/golden.rs` holds \
+     a digest of every response byte and the plant's pose, speed and yaw rate every \
+     10 ms of two seeded two-minute runs, taken before the change, and a seeded trace \
+     (`rover sim --trace`) compared equal byte for byte.",
+    "Tried and dropped: stepping the second motor of a side only when it differs from \
+     the first (the divisions halve) bought nothing measurable; the plant's step is a \
+     chain of dependent divisions that no exact rewrite shortens.",
+    "SDK serial transport: after a command the client announces the reply's length \
+     (`Transport::expect_reply`); the port waits for its first byte, lets the wire \
+     time of the rest go by less a byte and a half and the timer's slack, then reads what has \
+     come, so a reply paced a byte at a time costs three wake-ups, not 39; bytes that \
+     come at once are read at once. Writes no longer `tcdrain`, and input is cleared \
+     only when there is some. `strace -f -c`, per command: paced 35.2 to 8.2 system \
+     calls (strace itself slows the old per-byte loop, which makes about 80 without \
+     it), unpaced 7.0 to 5.0. CPU per command over the paced twin, same session: 220 to \
+     460 µs before, 60 to 90 µs after, pyserial 310 to 470 µs; the median round trip \
+     unchanged (5.835 to 5.855 ms before, 5.830 to 6.005 ms after, load-dependent).",
+    "Unpaced, the SDK needs five calls (clear check, wait for room, write, wait, read) \
+     where pyserial makes four: both are bound by system calls there, so the 0.2 goal is \
+     out of reach without leaving `serialport` (its read and write each poll first; an \
+     own descriptor would save one call, the clear check another).",
+    "UART gap, per round trip over the 66-byte wire time, with `perf trace -a -e \
+     read,write` timestamps on the twin and the client (tracing inflates every part; \
+     300 paced NOPs): client write to the twin reading it 130 µs median, the twin's \
+     first answer byte 147 µs later than 27 byte times after that, its last byte 30 µs \
+     later than 38 byte times after its first, the client holding the last byte 85 µs \
+     after the twin wrote it. Untraced, the same run's figures split it: the unpaced \
+     median round trip (two pty hops, the serve loop, the firmware, two wake-ups) is \
+     71 µs of the paced median's 117 µs over the wire, the rest is the twin's pacing. \
+     The client's share is now one wake-up at the last byte. The twin's is its serve \
+     loop: it starts a command's 27 byte times when it reads the bytes, not when they \
+     were written, and it waits with `poll` in whole milliseconds, which is 0 below \
+     1 ms, so it polls without pause between bytes (its CPU per wall second, above, is about 1): \
+     both in `crates/sim/src/serve` and `link`, left as they are here.",
+];
