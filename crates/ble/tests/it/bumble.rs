@@ -129,14 +129,21 @@ fn harness() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bumble/harness.py")
 }
 
-#[test]
-fn peripheral_against_a_bumble_central() {
-    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
-        return;
-    };
-    let mut child = Command::new(&python)
+/// A started harness: the process, the TCP port of its H4 controller, and
+/// the lines it prints after the port, read on a thread of their own.
+struct Started {
+    child: std::process::Child,
+    port: u16,
+    lines: mpsc::Receiver<String>,
+    reader: std::thread::JoinHandle<()>,
+}
+
+/// Starts `harness.py ARGS...` with the Python of `ROVERHAT_BUMBLE_PYTHON`
+/// and reads the port it prints first.
+fn start_harness(python: &std::ffi::OsStr, args: &[&str]) -> Started {
+    let mut child = Command::new(python)
         .arg(harness())
-        .arg("peripheral")
+        .args(args)
         .stdout(Stdio::piped())
         .spawn()
         .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
@@ -154,6 +161,25 @@ fn peripheral_against_a_bumble_central() {
             let _ = tx.send(line);
         }
     });
+    Started {
+        child,
+        port,
+        lines: rx,
+        reader,
+    }
+}
+
+#[test]
+fn peripheral_against_a_bumble_central() {
+    let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
+        return;
+    };
+    let Started {
+        mut child,
+        port,
+        lines: rx,
+        reader,
+    } = start_harness(&python, &["peripheral"]);
 
     let core = RefCell::new(DeviceCore::new());
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -274,27 +300,16 @@ fn run_central(
     args: &[&str],
     subscribe: central::Subscribe,
 ) -> (std::process::ExitStatus, Vec<String>, DeviceCore) {
-    let mut child = Command::new(python)
-        .arg(harness())
-        .arg("central")
-        .args(args)
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let port: u16 = lines
-        .next()
-        .expect("the harness prints its port (is bumble installed?)")
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
-    let (tx, rx) = mpsc::channel();
-    let reader = std::thread::spawn(move || {
-        for line in lines.map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
+    let all: Vec<&str> = ["central"]
+        .into_iter()
+        .chain(args.iter().copied())
+        .collect();
+    let Started {
+        mut child,
+        port,
+        lines: rx,
+        reader,
+    } = start_harness(python, &all);
     let core = RefCell::new(DeviceCore::boot(ButtonState::Released));
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -67,26 +67,12 @@ fn run_quick_peer(
     core: DeviceCore,
     accept: peripheral::Accept,
 ) -> (String, bool, DeviceCore) {
-    let mut child = Command::new(python)
-        .arg(harness())
-        .arg(scenario)
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let port: u16 = lines
-        .next()
-        .expect("the harness prints its port (is bumble installed?)")
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
-    let (tx, rx) = mpsc::channel();
-    let reader = std::thread::spawn(move || {
-        for line in lines.map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
+    let Started {
+        mut child,
+        port,
+        lines: rx,
+        reader,
+    } = start_harness(python, &[scenario]);
     let core = RefCell::new(core);
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
