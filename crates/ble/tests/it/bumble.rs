@@ -9,9 +9,6 @@
 
 use std::cell::RefCell;
 use std::collections::VecDeque;
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
-use std::sync::mpsc;
 
 use bt_hci_serial::SerialTransport;
 use embassy_sync::blocking_mutex::raw::NoopRawMutex;
@@ -125,49 +122,9 @@ impl ControllerCore for DeviceCore {
     }
 }
 
-fn harness() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bumble/harness.py")
-}
-
-/// A started harness: the process, the TCP port of its H4 controller, and
-/// the lines it prints after the port, read on a thread of their own.
-struct Started {
-    child: std::process::Child,
-    port: u16,
-    lines: mpsc::Receiver<String>,
-    reader: std::thread::JoinHandle<()>,
-}
-
-/// Starts `harness.py ARGS...` with the Python of `ROVERHAT_BUMBLE_PYTHON`
-/// and reads the port it prints first.
-fn start_harness(python: &std::ffi::OsStr, args: &[&str]) -> Started {
-    let mut child = Command::new(python)
-        .arg(harness())
-        .args(args)
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let port: u16 = lines
-        .next()
-        .expect("the harness prints its port (is bumble installed?)")
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
-    let (tx, rx) = mpsc::channel();
-    let reader = std::thread::spawn(move || {
-        for line in lines.map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    Started {
-        child,
-        port,
-        lines: rx,
-        reader,
-    }
-}
+#[path = "../bumble/launch.rs"]
+mod launch;
+use launch::{start_harness, Started};
 
 #[test]
 fn peripheral_against_a_bumble_central() {

@@ -6,29 +6,23 @@
 //! 0.0.236 (`.ci/run` sets it); with the variable set and the interpreter
 //! or package missing, the test fails.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command as Process, Stdio};
 
-fn harness() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../ble/tests/bumble/harness.py")
-}
+#[path = "../../../ble/tests/bumble/launch.rs"]
+mod launch;
+use launch::{start_harness, Started};
 
 #[test]
 fn the_twin_is_a_ble_peripheral_through_hci() {
     let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
         return;
     };
-    let mut bumble = Process::new(&python)
-        .arg(harness())
-        .args(["peripheral", "--no-window"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
-    let mut lines = BufReader::new(bumble.stdout.take().unwrap()).lines();
-    let port = lines
-        .next()
-        .expect("the harness prints its port (is bumble installed?)")
-        .unwrap();
+    let Started {
+        child: mut bumble,
+        port,
+        lines,
+        reader,
+    } = start_harness(&python, &["peripheral", "--no-window"]);
     let trace = std::env::temp_dir().join(format!("roverhat-hci-{}.jsonl", std::process::id()));
     let mut sim = Process::new(env!("CARGO_BIN_EXE_rover"))
         .args([
@@ -40,14 +34,16 @@ fn the_twin_is_a_ble_peripheral_through_hci() {
             "127.0.0.1:0",
         ])
         .arg("--hci")
-        .arg(format!("127.0.0.1:{}", port.trim()))
+        .arg(format!("127.0.0.1:{port}"))
         .arg("--trace")
         .arg(&trace)
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
         .spawn()
         .unwrap();
-    let checks: Vec<String> = lines.map_while(Result::ok).collect();
+    // The reader ends with the harness's output, so this sees every line.
+    let checks: Vec<String> = lines.iter().collect();
+    reader.join().unwrap();
     let status = bumble.wait().unwrap();
     let pid = sim.id().to_string();
     let _ = Process::new("kill").args(["-TERM", &pid]).status();
@@ -114,29 +110,26 @@ fn the_twin_drives_from_a_ble_gamepad_through_hci() {
     let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
         return;
     };
-    let mut bumble = Process::new(&python)
-        .arg(harness())
-        .arg("central")
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
-    let mut lines = BufReader::new(bumble.stdout.take().unwrap()).lines();
-    let port = lines
-        .next()
-        .expect("the harness prints its port (is bumble installed?)")
-        .unwrap();
+    let Started {
+        child: mut bumble,
+        port,
+        lines,
+        reader,
+    } = start_harness(&python, &["central"]);
     let trace = std::env::temp_dir().join(format!("roverhat-hci-c-{}.jsonl", std::process::id()));
     let mut sim = Process::new(env!("CARGO_BIN_EXE_rover"))
         .args(["sim", "--nvm", ":memory:", "--tcp", "127.0.0.1:0"])
         .arg("--hci")
-        .arg(format!("127.0.0.1:{}", port.trim()))
+        .arg(format!("127.0.0.1:{port}"))
         .arg("--trace")
         .arg(&trace)
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
         .spawn()
         .unwrap();
-    let checks: Vec<String> = lines.map_while(Result::ok).collect();
+    // The reader ends with the harness's output, so this sees every line.
+    let checks: Vec<String> = lines.iter().collect();
+    reader.join().unwrap();
     let status = bumble.wait().unwrap();
     let pid = sim.id().to_string();
     let _ = Process::new("kill").args(["-TERM", &pid]).status();

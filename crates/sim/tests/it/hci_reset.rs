@@ -9,9 +9,8 @@
 //! 0.0.236 installed (`.ci/run` sets it); with the variable set and the
 //! interpreter or the package missing, the test fails.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::TcpStream;
-use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -22,9 +21,9 @@ use roverhat_sim::trace::TraceEvent;
 
 use crate::common::{args, frame, temp_dir};
 
-fn harness() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../ble/tests/bumble/harness.py")
-}
+#[path = "../../../ble/tests/bumble/launch.rs"]
+mod launch;
+use launch::{start_harness, Started};
 
 /// How the test resets the twin.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,27 +49,16 @@ fn central_through_a_reset(trigger: Trigger) {
     let Some(python) = std::env::var_os("ROVERHAT_BUMBLE_PYTHON") else {
         return;
     };
-    let mut bumble = Command::new(&python)
-        .arg(harness())
-        .args(["central", "--reset"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("ROVERHAT_BUMBLE_PYTHON={python:?} does not run: {e}"));
-    let mut lines = BufReader::new(bumble.stdout.take().unwrap()).lines();
-    let port = lines
-        .next()
-        .expect("the harness prints its port (is bumble installed?)")
-        .unwrap();
-    let (tx, rx) = mpsc::channel();
-    let reader = std::thread::spawn(move || {
-        for line in lines.map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
+    let Started {
+        child: mut bumble,
+        port,
+        lines: rx,
+        reader,
+    } = start_harness(&python, &["central", "--reset"]);
 
     let dir = temp_dir(&format!("hci-reset-{trigger:?}"));
     let trace = dir.join("trace.jsonl");
-    let hci = format!("127.0.0.1:{}", port.trim());
+    let hci = format!("127.0.0.1:{port}");
     let mut server = Server::new(&args(&[
         "--nvm",
         ":memory:",
