@@ -23,7 +23,7 @@
 //! clears `pending` unless the core wrote again meanwhile (then the next
 //! round stores the newer image).
 
-use roverhat_firmware::hal::{ErrorKind, ErrorType, Nvm};
+use roverhat_firmware::hal::{ErrorKind, ErrorType, Nvm, RamNvm};
 use roverhat_firmware::settings::NVM_MIN_CAPACITY;
 
 /// Bytes of the image: the settings store's two slots.
@@ -40,7 +40,7 @@ pub const FLASH_RANGE: core::ops::Range<u32> = 0x000F_0000..0x000F_4000;
 /// The write-back image.
 #[derive(Debug, Clone)]
 pub struct WriteBack {
-    image: [u8; IMAGE_LEN],
+    image: RamNvm<IMAGE_LEN>,
     generation: u32,
     committed: u32,
 }
@@ -51,7 +51,7 @@ impl WriteBack {
     #[must_use]
     pub const fn new(bytes: [u8; IMAGE_LEN]) -> WriteBack {
         WriteBack {
-            image: bytes,
+            image: RamNvm::from_bytes(bytes),
             generation: 0,
             committed: 0,
         }
@@ -60,7 +60,8 @@ impl WriteBack {
     /// The image to store and its generation.
     #[must_use]
     pub fn snapshot(&self) -> Option<([u8; IMAGE_LEN], u32)> {
-        self.pending().then_some((self.image, self.generation))
+        self.pending()
+            .then_some((*self.image.as_bytes(), self.generation))
     }
 
     /// The storage task stored the snapshot of `generation`.
@@ -74,7 +75,7 @@ impl WriteBack {
     /// The image as it is now.
     #[must_use]
     pub fn image(&self) -> &[u8; IMAGE_LEN] {
-        &self.image
+        self.image.as_bytes()
     }
 }
 
@@ -88,21 +89,11 @@ impl Nvm for WriteBack {
     }
 
     fn read(&mut self, offset: usize, buf: &mut [u8]) -> Result<(), ErrorKind> {
-        let end = offset.checked_add(buf.len()).ok_or(ErrorKind::OutOfRange)?;
-        let src = self.image.get(offset..end).ok_or(ErrorKind::OutOfRange)?;
-        buf.copy_from_slice(src);
-        Ok(())
+        self.image.read(offset, buf)
     }
 
     fn write(&mut self, offset: usize, data: &[u8]) -> Result<(), ErrorKind> {
-        let end = offset
-            .checked_add(data.len())
-            .ok_or(ErrorKind::OutOfRange)?;
-        let dst = self
-            .image
-            .get_mut(offset..end)
-            .ok_or(ErrorKind::OutOfRange)?;
-        dst.copy_from_slice(data);
+        self.image.write(offset, data)?;
         self.generation = self.generation.wrapping_add(1);
         Ok(())
     }
