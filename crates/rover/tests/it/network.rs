@@ -214,8 +214,20 @@ fn ping_with(link: &[&str], count: u32) -> (Value, i32) {
     let mut args = link.to_vec();
     args.extend(["ping", "--count", count.as_str(), "--json"]);
     let (out, err, code) = common::run(&args);
-    let v = serde_json::from_str(out.trim())
+    // The summary is the first line; a run that ends in a failure adds the
+    // failure's object after it (`--json`: one object per line).
+    let first = out.lines().next().unwrap_or("");
+    let v = serde_json::from_str(first)
         .unwrap_or_else(|e| panic!("ping printed no JSON ({e}): {out} {err}"));
+    if code != 0 {
+        let failure: Value = out
+            .lines()
+            .nth(1)
+            .and_then(|l| serde_json::from_str(l).ok())
+            .unwrap_or_else(|| panic!("a failed ping ends with its failure object: {out}"));
+        assert_eq!(failure["ok"], false, "{out}");
+        assert_eq!(failure["exit_code"], code, "{out}");
+    }
     (v, code)
 }
 
