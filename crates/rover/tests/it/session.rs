@@ -362,11 +362,24 @@ fn over_ble_the_charts_fill_from_notifications_as_they_arrive() {
     // No NOP polling over BLE: Control Telemetry was the only command.
     assert_eq!(s.rover().stats().commands_sent, 1);
     assert_eq!(s.counts(), (1, 0));
+    // Each reading is charted when its notification arrives, not in a
+    // batch: no two arrive together, and on average they are one interval
+    // apart. A loaded machine delays a single arrival by tens of
+    // milliseconds (then the next gap is as much shorter), so the bounds of
+    // one gap are wide and the mean is held tight.
     let times: Vec<Duration> = history.iter().map(|(t, _)| *t).collect();
     for pair in times.windows(2) {
         let gap = pair[1] - pair[0];
         assert!(
-            gap >= Duration::from_millis(60) && gap <= Duration::from_millis(140),
+            gap >= Duration::from_millis(20) && gap <= Duration::from_millis(200),
+            "{times:?}"
+        );
+    }
+    if let (Some(first), Some(last)) = (times.first(), times.last()) {
+        let intervals = u32::try_from(times.len() - 1).unwrap();
+        let mean = (*last - *first) / intervals;
+        assert!(
+            mean >= Duration::from_millis(80) && mean <= Duration::from_millis(120),
             "{times:?}"
         );
     }
