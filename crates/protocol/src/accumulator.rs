@@ -99,19 +99,6 @@ pub enum Feed<'a, F> {
     },
 }
 
-impl<'a, F> Feed<'a, F> {
-    fn map<G>(self, f: impl FnOnce(F) -> G) -> Feed<'a, G> {
-        match self {
-            Feed::Consumed => Feed::Consumed,
-            Feed::Frame { frame, rest } => Feed::Frame {
-                frame: f(frame),
-                rest,
-            },
-            Feed::Dropped { reason, rest } => Feed::Dropped { reason, rest },
-        }
-    }
-}
-
 /// Counters kept by an accumulator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Stats {
@@ -145,13 +132,17 @@ pub struct Stats {
 /// `trailing_zeros`, checked with one XOR once its last byte arrives, and
 /// moved to by advancing an offset into a buffer of two frames' room, not
 /// by moving bytes (they are moved back once per frame's length of
-/// advance). Every byte is thus looked at once, whatever the input.
+/// advance). Every byte is thus looked at once, whatever the input; a
+/// candidate's bytes that arrive as one word (4
+/// bytes, as on back-to-back preambles) are stored, XORed and searched
+/// for a preamble's end as a word.
 #[derive(Debug, Clone)]
 pub struct Accumulator<const N: usize> {
     /// Room for two frames: the candidate is `buf[off..off + len]`.
     buf: [[u8; N]; 2],
-    /// At the buffer position where a preamble starts, the prefix XOR
-    /// through its last byte.
+    /// At the buffer position of a preamble's last byte, the prefix XOR
+    /// through it (other positions may hold the prefix XOR there, or
+    /// anything: only preamble ends are read).
     xor_at: [[u8; N]; 2],
     off: usize,
     len: usize,
@@ -160,8 +151,8 @@ pub struct Accumulator<const N: usize> {
     /// Bit `j`: a whole preamble starts at byte `j` of the candidate
     /// (`j >= 4`).
     starts: u64,
-    /// The candidate's last four bytes, the first in the high byte;
-    /// cleared after its preamble.
+    /// The candidate's last four bytes, the last in the high byte (kept
+    /// while it holds four or more).
     window: u32,
     last_byte_us: Option<u64>,
     stats: Stats,
@@ -173,9 +164,28 @@ impl<const N: usize> Default for Accumulator<N> {
     }
 }
 
-/// The preamble as a big-endian `u32` of its bytes in the order they
-/// arrive.
-const PREAMBLE_IN_ARRIVAL_ORDER: u32 = u32::from_be_bytes(PREAMBLE);
+/// The preamble as a little-endian `u32`: its first byte the lowest.
+const PREAMBLE_LE: u32 = u32::from_le_bytes(PREAMBLE);
+
+/// Where a preamble lies in the eight bytes `window` then `word` (each
+/// little-endian, so the first byte lowest), starting at byte 1 to 4 of
+/// them: so ending in `word`. As the preamble does not overlap itself, at
+/// most one of the four places holds it.
+#[inline(always)]
+fn preamble_in(window: u32, word: u32) -> Option<usize> {
+    let at = |q: u32| window >> (8 * q) | word << (32 - 8 * q);
+    if at(1) == PREAMBLE_LE {
+        Some(1)
+    } else if at(2) == PREAMBLE_LE {
+        Some(2)
+    } else if at(3) == PREAMBLE_LE {
+        Some(3)
+    } else if word == PREAMBLE_LE {
+        Some(4)
+    } else {
+        None
+    }
+}
 
 /// The XOR of `bytes`, and whether `needle` is among them, eight bytes at
 /// a time.
@@ -260,7 +270,6 @@ impl<const N: usize> Accumulator<N> {
         self.len = 0;
         self.off = 0;
         self.starts = 0;
-        self.window = 0;
     }
 
     /// When a held partial frame will expire (D4), in the caller's
@@ -295,6 +304,18 @@ impl<const N: usize> Accumulator<N> {
     /// frame (returning [`Feed::Dropped`] with all of `input` as the rest),
     /// then works as [`Accumulator::feed`].
     pub fn feed_at<'a>(&mut self, now_us: u64, input: &'a [u8]) -> Feed<'a, [u8; N]> {
+        self.feed_at_with(now_us, input, |bytes| *bytes)
+    }
+
+    /// [`Accumulator::feed_at`], a frame made by `frame` as in
+    /// [`Accumulator::feed_with`].
+    #[inline(always)]
+    fn feed_at_with<'a, F>(
+        &mut self,
+        now_us: u64,
+        input: &'a [u8],
+        frame: impl FnOnce(&[u8; N]) -> F,
+    ) -> Feed<'a, F> {
         if let Some(reason) = self.poll_timeout(now_us) {
             return Feed::Dropped {
                 reason,
@@ -304,30 +325,42 @@ impl<const N: usize> Accumulator<N> {
         if !input.is_empty() {
             self.last_byte_us = Some(now_us);
         }
-        self.feed(input)
+        self.feed_with(input, frame)
     }
 
     /// Feeds `input`, stopping at the first complete or dropped frame.
     #[inline]
     pub fn feed<'a>(&mut self, input: &'a [u8]) -> Feed<'a, [u8; N]> {
+        self.feed_with(input, |bytes| *bytes)
+    }
+
+    /// [`Accumulator::feed`], a frame handed out as `frame` makes it from
+    /// the checked bytes (read in place: no copy of them is made first).
+    #[inline(always)]
+    fn feed_with<'a, F>(
+        &mut self,
+        input: &'a [u8],
+        frame: impl FnOnce(&[u8; N]) -> F,
+    ) -> Feed<'a, F> {
         // The case that repeats on hostile input (a candidate every few
         // bytes): inside a candidate, with the rest of it in `input`.
         if self.len >= PREAMBLE.len() {
-            let need = N - self.len;
-            if let (Some(chunk), Some(rest)) = (input.get(..need), input.get(need..)) {
+            if let Some((chunk, rest)) = input.split_at_checked(N - self.len) {
                 self.extend(chunk);
-                self.stats.bytes += need as u64;
-                return match self.complete() {
-                    Ok(frame) => Feed::Frame { frame, rest },
-                    Err(reason) => Feed::Dropped { reason, rest },
-                };
+                self.stats.bytes += chunk.len() as u64;
+                return self.complete(rest, frame);
             }
         }
-        self.feed_slow(input)
+        match self.feed_slow(input) {
+            Some(rest) => self.complete(rest, frame),
+            None => Feed::Consumed,
+        }
     }
 
+    /// Takes what `input` holds of a candidate; the rest of `input` when a
+    /// whole candidate is held, `None` when all of it was used first.
     #[inline(never)]
-    fn feed_slow<'a>(&mut self, input: &'a [u8]) -> Feed<'a, [u8; N]> {
+    fn feed_slow<'a>(&mut self, input: &'a [u8]) -> Option<&'a [u8]> {
         let mut i = 0;
         loop {
             if self.len < PREAMBLE.len() {
@@ -346,15 +379,11 @@ impl<const N: usize> Accumulator<N> {
             i += chunk.len();
             if self.len == N {
                 self.stats.bytes += i as u64;
-                let rest = input.get(i..).unwrap_or(&[]);
-                return match self.complete() {
-                    Ok(frame) => Feed::Frame { frame, rest },
-                    Err(reason) => Feed::Dropped { reason, rest },
-                };
+                return Some(input.get(i..).unwrap_or(&[]));
             }
         }
         self.stats.bytes += i as u64;
-        Feed::Consumed
+        None
     }
 
     /// Looks for a preamble while fewer than its bytes are held; returns
@@ -394,56 +423,114 @@ impl<const N: usize> Accumulator<N> {
         if len == PREAMBLE.len() {
             // A candidate opens: note the prefix XOR through its preamble;
             // its body is searched for preambles afresh.
-            if let Some(slot) = self.xor_at.as_flattened_mut().get_mut(self.off) {
+            if let Some(slot) = self
+                .xor_at
+                .as_flattened_mut()
+                .get_mut(self.off + PREAMBLE.len() - 1)
+            {
                 *slot = self.run;
             }
             self.starts = 0;
-            self.window = 0;
+            self.window = PREAMBLE_LE;
         }
         used
     }
 
     /// Appends body bytes to the candidate, noting every preamble that
     /// completes among them.
+    ///
+    /// Four bytes at a time where it can (a rejected candidate on
+    /// back-to-back preambles takes 4): one store of the bytes, one of
+    /// their prefix XORs computed in a word, and the four places a
+    /// preamble could end at looked at together (see [`preamble_in`]).
     #[inline(always)]
     fn extend(&mut self, chunk: &[u8]) {
+        if let Ok(word) = <[u8; 4]>::try_from(chunk) {
+            self.extend_word(word);
+            return;
+        }
         if chunk.len() > 8 {
             self.extend_long(chunk);
             return;
         }
         let base = self.off + self.len;
-        let mut run = self.run;
-        let mut window = self.window;
-        let mut starts = self.starts;
-        let Some(dst) = self
-            .buf
-            .as_flattened_mut()
-            .get_mut(base..base + chunk.len())
-        else {
+        let end = base + chunk.len();
+        let (Some(dst), Some(xors)) = (
+            self.buf.as_flattened_mut().get_mut(base..end),
+            self.xor_at.as_flattened_mut().get_mut(base..end),
+        ) else {
             return; // unreachable: `off <= N` and `len + chunk.len() <= N`
         };
-        let xor_at = self.xor_at.as_flattened_mut();
-        // Byte by byte rather than `copy_from_slice`: the chunks are short
-        // (4 bytes on back-to-back preambles) and a call to `memcpy` costs
-        // more than the copy.
-        for (k, (slot, &b)) in dst.iter_mut().zip(chunk).enumerate() {
-            *slot = b;
-            run ^= b;
-            window = window << 8 | u32::from(b);
-            if window == PREAMBLE_IN_ARRIVAL_ORDER {
-                // A preamble ends here; it starts 3 bytes back, at
-                // candidate byte >= 4 (the window was cleared there).
-                let j = self.len + k + 1 - PREAMBLE.len();
-                starts |= 1u64.wrapping_shl(j as u32);
-                if let Some(slot) = xor_at.get_mut(self.off + j) {
-                    *slot = run;
-                }
+        let (mut run, mut window, mut starts) = (self.run, self.window, self.starts);
+        // The candidate byte the next one of `chunk` becomes (`at >= 4`).
+        let mut at = self.len;
+        let mut words = chunk.chunks_exact(4);
+        let mut dst_words = dst.chunks_exact_mut(4);
+        let mut xor_words = xors.chunks_exact_mut(4);
+        for ((w, d), x) in (&mut words).zip(&mut dst_words).zip(&mut xor_words) {
+            let bytes = <[u8; 4]>::try_from(w).unwrap_or([0; 4]);
+            d.copy_from_slice(&bytes);
+            let v = u32::from_le_bytes(bytes);
+            // Byte `k` of `p`: the prefix XOR through byte `k`.
+            let mut p = v ^ (v << 8);
+            p ^= p << 16;
+            p ^= 0x0101_0101 * u32::from(run);
+            x.copy_from_slice(&p.to_le_bytes());
+            run = (p >> 24) as u8;
+            if let Some(q) = preamble_in(window, v) {
+                starts |= 1u64.wrapping_shl((at + q - 4) as u32);
             }
+            window = v;
+            at += 4;
         }
-        self.len += chunk.len();
+        let rest = words.remainder().iter();
+        let rest = rest
+            .zip(dst_words.into_remainder())
+            .zip(xor_words.into_remainder());
+        for ((&b, d), x) in rest {
+            *d = b;
+            run ^= b;
+            *x = run;
+            window = window >> 8 | u32::from(b) << 24;
+            if window == PREAMBLE_LE {
+                // It starts at candidate byte >= 4: the preamble does not
+                // overlap itself, so none ends inside the candidate's own.
+                starts |= 1u64.wrapping_shl((at - 3) as u32);
+            }
+            at += 1;
+        }
         self.run = run;
         self.window = window;
         self.starts = starts;
+        self.len = at;
+    }
+
+    /// [`Accumulator::extend`] for a chunk of exactly one word, without
+    /// a loop.
+    #[inline(always)]
+    fn extend_word(&mut self, bytes: [u8; 4]) {
+        let (len, run, window) = (self.len, self.run, self.window);
+        let base = self.off + len;
+        let v = u32::from_le_bytes(bytes);
+        // Byte `k` of `p`: the prefix XOR through byte `k`.
+        let mut p = v ^ (v << 8);
+        p ^= p << 16;
+        p ^= 0x0101_0101 * u32::from(run);
+        let dst = self.buf.as_flattened_mut().get_mut(base..base + 4);
+        let xors = self.xor_at.as_flattened_mut().get_mut(base..base + 4);
+        if let (Some(dst), Some(xors)) = (
+            dst.and_then(|d| <&mut [u8; 4]>::try_from(d).ok()),
+            xors.and_then(|x| <&mut [u8; 4]>::try_from(x).ok()),
+        ) {
+            *dst = bytes;
+            *xors = p.to_le_bytes();
+        }
+        if let Some(q) = preamble_in(window, v) {
+            self.starts |= 1u64.wrapping_shl((len + q - 4) as u32);
+        }
+        self.run = (p >> 24) as u8;
+        self.window = v;
+        self.len = len + 4;
     }
 
     /// [`Accumulator::extend`] for a chunk of more than 8 bytes (a frame's
@@ -466,32 +553,31 @@ impl<const N: usize> Accumulator<N> {
             let (mut run, mut window) = (self.run, self.window);
             for (k, &b) in chunk.iter().enumerate() {
                 run ^= b;
-                window = window << 8 | u32::from(b);
-                if window == PREAMBLE_IN_ARRIVAL_ORDER {
+                window = window >> 8 | u32::from(b) << 24;
+                if window == PREAMBLE_LE {
                     let j = self.len + k + 1 - PREAMBLE.len();
                     self.starts |= 1u64.wrapping_shl(j as u32);
-                    if let Some(slot) = xor_at.get_mut(self.off + j) {
+                    if let Some(slot) = xor_at.get_mut(base + k) {
                         *slot = run;
                     }
                 }
             }
-            self.run = run;
             self.window = window;
         } else {
-            self.run ^= xor;
-            let tail = chunk.get(chunk.len().saturating_sub(4)..).unwrap_or(chunk);
-            self.window = tail.iter().fold(self.window, |w, &b| w << 8 | u32::from(b));
+            let last = chunk.get(chunk.len() - 4..).unwrap_or(&[0; 4]);
+            self.window = u32::from_le_bytes(<[u8; 4]>::try_from(last).unwrap_or([0; 4]));
         }
+        self.run ^= xor;
         self.len += chunk.len();
     }
 
     /// How many of the candidate's last bytes are a preamble's first bytes
-    /// (0 to 3). The window holds no byte of the candidate's own preamble
-    /// that could count: it was cleared after it, and the preamble's only
-    /// `EF` is 4 or more bytes back from anything it shares the window with.
+    /// (0 to 3). None of them is a byte of the candidate's own preamble
+    /// that could count: the preamble's only `EF` is its first byte, 4 or
+    /// more bytes back from the candidate's last three.
     #[inline(always)]
     fn tail(&self) -> usize {
-        let [.., a, b, c] = self.window.to_be_bytes();
+        let [_, a, b, c] = self.window.to_le_bytes();
         if [a, b, c] == [PREAMBLE[0], PREAMBLE[1], PREAMBLE[2]] {
             3
         } else if [b, c] == [PREAMBLE[0], PREAMBLE[1]] {
@@ -503,25 +589,31 @@ impl<const N: usize> Accumulator<N> {
 
     /// A whole candidate is held: a frame, or a bad checksum and a resync.
     #[inline(always)]
-    fn complete(&mut self) -> Result<[u8; N], DropReason> {
+    fn complete<'a, F>(
+        &mut self,
+        rest: &'a [u8],
+        frame: impl FnOnce(&[u8; N]) -> F,
+    ) -> Feed<'a, F> {
         let opened = self
             .xor_at
             .as_flattened()
-            .get(self.off)
+            .get(self.off + PREAMBLE.len() - 1)
             .copied()
             .unwrap_or(!self.run);
         if self.run == opened {
-            let mut frame = [0; N];
-            if let Some(bytes) = self.buf.as_flattened().get(self.off..self.off + N) {
-                frame.copy_from_slice(bytes);
-            }
+            let held = self.buf.as_flattened().get(self.off..self.off + N);
+            let held = held.and_then(|b| <&[u8; N]>::try_from(b).ok());
+            let frame = frame(held.unwrap_or(&[0; N]));
             self.clear();
             self.stats.frames += 1;
-            Ok(frame)
+            Feed::Frame { frame, rest }
         } else {
             self.stats.crc_errors += 1;
             self.resync();
-            Err(DropReason::BadCrc)
+            Feed::Dropped {
+                reason: DropReason::BadCrc,
+                rest,
+            }
         }
     }
 
@@ -531,38 +623,42 @@ impl<const N: usize> Accumulator<N> {
     #[inline(always)]
     fn resync(&mut self) {
         let skip = if self.starts != 0 {
-            self.starts.trailing_zeros() as usize
-        } else if self.tail() > 0 {
-            N - self.tail()
+            // A whole preamble at `skip <= N - 4`: the new candidate holds
+            // it, and its own is bit 0 after the shift.
+            let skip = self.starts.trailing_zeros() as usize;
+            self.starts = self.starts.wrapping_shr(skip as u32) & !1;
+            skip
         } else {
-            N
+            // A partial preamble (or none, `skip == N`): the search
+            // continues byte by byte, with `starts` clear as it is.
+            let skip = N - self.tail();
+            if skip == N {
+                self.stats.skipped += N as u64;
+                self.clear();
+                return;
+            }
+            skip
         };
         self.stats.skipped += skip as u64;
-        if skip == N {
-            self.clear();
-            return;
-        }
         self.off += skip;
         self.len = N - skip;
-        // The new candidate's own preamble is bit 0 after the shift.
-        self.starts = self.starts.wrapping_shr(skip as u32) & !1;
-        if self.len < PREAMBLE.len() {
-            // A partial preamble: the search continues byte by byte.
-            self.starts = 0;
-            self.window = 0;
-        }
         if self.off > N {
-            // Move the candidate back to the start (slicing to its end
-            // first: `copy_within` then stays inside the slice).
-            let (off, end) = (self.off, self.off + self.len);
-            if let Some(bytes) = self.buf.as_flattened_mut().get_mut(..end) {
-                bytes.copy_within(off.., 0);
-            }
-            if let Some(xors) = self.xor_at.as_flattened_mut().get_mut(..end) {
-                xors.copy_within(off.., 0);
-            }
-            self.off = 0;
+            self.move_back();
         }
+    }
+
+    /// Moves the candidate back to the start of the buffer (slicing to its
+    /// end first: `copy_within` then stays inside the slice).
+    #[inline(never)]
+    fn move_back(&mut self) {
+        let (off, end) = (self.off, self.off + self.len);
+        if let Some(bytes) = self.buf.as_flattened_mut().get_mut(..end) {
+            bytes.copy_within(off.., 0);
+        }
+        if let Some(xors) = self.xor_at.as_flattened_mut().get_mut(..end) {
+            xors.copy_within(off.., 0);
+        }
+        self.off = 0;
     }
 }
 
@@ -587,15 +683,13 @@ macro_rules! typed_accumulator {
             #[inline]
             pub fn feed<'a>(&mut self, input: &'a [u8]) -> Feed<'a, $frame> {
                 // The accumulator checked preamble and checksum already.
-                self.inner.feed(input).map(|bytes| <$frame>::from_checked(&bytes))
+                self.inner.feed_with(input, <$frame>::from_checked)
             }
 
             /// Feeds `input` that arrived at `now_us`; see
             /// [`Accumulator::feed_at`].
             pub fn feed_at<'a>(&mut self, now_us: u64, input: &'a [u8]) -> Feed<'a, $frame> {
-                self.inner
-                    .feed_at(now_us, input)
-                    .map(|bytes| <$frame>::from_checked(&bytes))
+                self.inner.feed_at_with(now_us, input, <$frame>::from_checked)
             }
 
             /// Expires a stale partial frame; see [`Accumulator::poll_timeout`].
