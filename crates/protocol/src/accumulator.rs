@@ -131,9 +131,9 @@ pub struct Stats {
 /// offset, or a partial preamble at the end: found with one
 /// `trailing_zeros`, checked with one XOR once its last byte arrives, and
 /// moved to by advancing an offset into a buffer of two frames' room, not
-/// by moving bytes (they are moved back once per frame's length of
-/// advance). Every byte is thus looked at once, whatever the input; a
-/// candidate's bytes that arrive as one word (4
+/// by moving bytes (a frame's length of them is moved back when the offset
+/// would pass a frame's length). Every byte is thus looked at once,
+/// whatever the input; a candidate's bytes that arrive as one word (4
 /// bytes, as on back-to-back preambles) are stored, XORed and searched
 /// for a preamble's end as a word.
 #[derive(Debug, Clone)]
@@ -640,25 +640,32 @@ impl<const N: usize> Accumulator<N> {
             skip
         };
         self.stats.skipped += skip as u64;
-        self.off += skip;
         self.len = N - skip;
-        if self.off > N {
-            self.move_back();
+        if self.off + skip > N {
+            self.move_back(skip);
+        } else {
+            self.off += skip;
         }
     }
 
-    /// Moves the candidate back to the start of the buffer (slicing to its
-    /// end first: `copy_within` then stays inside the slice).
-    #[inline(never)]
-    fn move_back(&mut self) {
-        let (off, end) = (self.off, self.off + self.len);
-        if let Some(bytes) = self.buf.as_flattened_mut().get_mut(..end) {
-            bytes.copy_within(off.., 0);
+    /// Moves the rejected candidate (the new one is its end) to the start
+    /// of the buffer, so that the new one starts at `skip` and `off <= N`
+    /// holds again. A whole frame's length moves, a constant: a few word
+    /// copies rather than a call to `memmove`.
+    #[inline(always)]
+    fn move_back(&mut self, skip: usize) {
+        let off = self.off;
+        let held = |flat: &[u8]| {
+            let bytes = flat.get(off..off + N);
+            bytes.and_then(|b| <[u8; N]>::try_from(b).ok())
+        };
+        if let (Some(bytes), [first, _]) = (held(self.buf.as_flattened()), &mut self.buf) {
+            *first = bytes;
         }
-        if let Some(xors) = self.xor_at.as_flattened_mut().get_mut(..end) {
-            xors.copy_within(off.., 0);
+        if let (Some(xors), [first, _]) = (held(self.xor_at.as_flattened()), &mut self.xor_at) {
+            *first = xors;
         }
-        self.off = 0;
+        self.off = skip;
     }
 }
 
