@@ -155,7 +155,12 @@ pub struct Accumulator<const N: usize> {
     /// while it holds four or more).
     window: u32,
     last_byte_us: Option<u64>,
+    /// The counters but `skipped`, which follows from them (see
+    /// [`Accumulator::stats`]).
     stats: Stats,
+    /// Bytes of partial frames forgotten (by [`Accumulator::clear`] or the
+    /// timeout): neither skipped nor in a frame.
+    forgotten: u64,
 }
 
 impl<const N: usize> Default for Accumulator<N> {
@@ -250,13 +255,22 @@ impl<const N: usize> Accumulator<N> {
                 timeouts: 0,
                 skipped: 0,
             },
+            forgotten: 0,
         }
     }
 
     /// The counters so far.
     #[must_use]
     pub fn stats(&self) -> Stats {
-        self.stats
+        // Every byte fed is held, in a frame, forgotten or skipped: the
+        // skipped ones are what the others leave, so no step counts them.
+        let framed = self.stats.frames.wrapping_mul(N as u64);
+        let skipped = self.stats.bytes.wrapping_sub(framed);
+        let skipped = skipped.wrapping_sub(self.len as u64);
+        Stats {
+            skipped: skipped.wrapping_sub(self.forgotten),
+            ..self.stats
+        }
     }
 
     /// Number of bytes of a partial frame held.
@@ -267,6 +281,14 @@ impl<const N: usize> Accumulator<N> {
 
     /// Forgets any partial frame (counters stay).
     pub fn clear(&mut self) {
+        self.forgotten += self.len as u64;
+        self.reset();
+    }
+
+    /// Starts over with nothing held (the bytes held are counted where
+    /// they went by the caller).
+    #[inline(always)]
+    fn reset(&mut self) {
         self.len = 0;
         self.off = 0;
         self.starts = 0;
@@ -390,8 +412,7 @@ impl<const N: usize> Accumulator<N> {
     /// how many bytes of `input` it took (up to the preamble's last).
     #[inline(always)]
     fn hunt(&mut self, input: &[u8]) -> usize {
-        let held = self.len;
-        let mut len = held;
+        let mut len = self.len;
         let mut used = input.len();
         for (k, &b) in input.iter().enumerate() {
             if b == preamble_byte(len) {
@@ -406,9 +427,6 @@ impl<const N: usize> Accumulator<N> {
                 len = usize::from(b == PREAMBLE[0]);
             }
         }
-        // Each byte taken either joined the held preamble or was skipped
-        // (with any it displaced): the held count grew by the former.
-        self.stats.skipped += (used + held - len) as u64;
         self.len = len;
         // What is held is always the preamble's first bytes: write all
         // four (room is there, as `off <= N`); those past `len` are
@@ -604,7 +622,7 @@ impl<const N: usize> Accumulator<N> {
             let held = self.buf.as_flattened().get(self.off..self.off + N);
             let held = held.and_then(|b| <&[u8; N]>::try_from(b).ok());
             let frame = frame(held.unwrap_or(&[0; N]));
-            self.clear();
+            self.reset();
             self.stats.frames += 1;
             Feed::Frame { frame, rest }
         } else {
@@ -633,13 +651,11 @@ impl<const N: usize> Accumulator<N> {
             // continues byte by byte, with `starts` clear as it is.
             let skip = N - self.tail();
             if skip == N {
-                self.stats.skipped += N as u64;
-                self.clear();
+                self.reset();
                 return;
             }
             skip
         };
-        self.stats.skipped += skip as u64;
         self.len = N - skip;
         if self.off + skip > N {
             self.move_back(skip);
@@ -859,6 +875,23 @@ mod tests {
         let mut acc = Accumulator::<27>::new();
         assert_eq!(drain(&mut acc, &stream), [Ok(f)]);
         assert_eq!(acc.stats().skipped, 6);
+    }
+
+    #[test]
+    fn clear_keeps_the_counters() {
+        let f = cmd(Command::KillAll);
+        let mut stream = std::vec![1, 2, 3];
+        stream.extend_from_slice(&f[..10]);
+        let mut acc = Accumulator::<27>::new();
+        assert!(drain(&mut acc, &stream).is_empty());
+        let before = acc.stats();
+        assert_eq!(before.skipped, 3);
+        acc.clear();
+        assert_eq!((acc.stats(), acc.pending()), (before, 0));
+        // The forgotten bytes are not counted as skipped later either.
+        assert_eq!(drain(&mut acc, &f), [Ok(f)]);
+        assert_eq!(acc.stats().skipped, 3);
+        assert_eq!(acc.stats().bytes, 40);
     }
 
     #[test]
