@@ -368,6 +368,9 @@ impl<const N: usize> Accumulator<N> {
         // bytes): inside a candidate, with the rest of it in `input`.
         if self.len >= PREAMBLE.len() {
             if let Some((chunk, rest)) = input.split_at_checked(N - self.len) {
+                if let Ok(word) = <[u8; 4]>::try_from(chunk) {
+                    return self.last_word(word, rest, frame);
+                }
                 self.extend(chunk);
                 self.stats.bytes += chunk.len() as u64;
                 return self.complete(rest, frame);
@@ -452,6 +455,56 @@ impl<const N: usize> Accumulator<N> {
             self.window = PREAMBLE_LE;
         }
         used
+    }
+
+    /// The candidate's last four bytes, in one word (every candidate on
+    /// back-to-back preambles): [`Accumulator::extend_word`] and
+    /// [`Accumulator::complete`] in one, the state kept in registers
+    /// between them.
+    #[inline(always)]
+    fn last_word<'a, F>(
+        &mut self,
+        bytes: [u8; 4],
+        rest: &'a [u8],
+        frame: impl FnOnce(&[u8; N]) -> F,
+    ) -> Feed<'a, F> {
+        let (off, len, window, mut starts) = (self.off, self.len, self.window, self.starts);
+        let base = off + len;
+        let v = u32::from_le_bytes(bytes);
+        // Byte `k` of `p`: the prefix XOR through byte `k`.
+        let mut p = v ^ (v << 8);
+        p ^= p << 16;
+        p ^= 0x0101_0101 * u32::from(self.run);
+        let dst = self.buf.as_flattened_mut().get_mut(base..base + 4);
+        let xors = self.xor_at.as_flattened_mut().get_mut(base..base + 4);
+        if let (Some(dst), Some(xors)) = (
+            dst.and_then(|d| <&mut [u8; 4]>::try_from(d).ok()),
+            xors.and_then(|x| <&mut [u8; 4]>::try_from(x).ok()),
+        ) {
+            *dst = bytes;
+            *xors = p.to_le_bytes();
+        }
+        if let Some(q) = preamble_in(window, v) {
+            starts |= 1u64.wrapping_shl((len + q - 4) as u32);
+        }
+        let run = (p >> 24) as u8;
+        self.run = run;
+        self.window = v;
+        self.stats.bytes += 4;
+        let opened = self.xor_at.as_flattened().get(off + PREAMBLE.len() - 1);
+        if starts == 0 || opened.copied().unwrap_or(!run) == run {
+            // A frame, or a bad checksum with no whole preamble after the
+            // candidate's own: the general way.
+            self.starts = starts;
+            self.len = len + 4;
+            return self.complete(rest, frame);
+        }
+        self.stats.crc_errors += 1;
+        self.skip_to_preamble(starts);
+        Feed::Dropped {
+            reason: DropReason::BadCrc,
+            rest,
+        }
     }
 
     /// Appends body bytes to the candidate, noting every preamble that
@@ -640,23 +693,35 @@ impl<const N: usize> Accumulator<N> {
     /// first whole preamble noted, else a partial one at the end.
     #[inline(always)]
     fn resync(&mut self) {
-        let skip = if self.starts != 0 {
-            // A whole preamble at `skip <= N - 4`: the new candidate holds
-            // it, and its own is bit 0 after the shift.
-            let skip = self.starts.trailing_zeros() as usize;
-            self.starts = self.starts.wrapping_shr(skip as u32) & !1;
-            skip
-        } else {
-            // A partial preamble (or none, `skip == N`): the search
-            // continues byte by byte, with `starts` clear as it is.
-            let skip = N - self.tail();
-            if skip == N {
-                self.reset();
-                return;
-            }
-            skip
-        };
+        if self.starts != 0 {
+            self.skip_to_preamble(self.starts);
+            return;
+        }
+        // A partial preamble (or none, `skip == N`): the search continues
+        // byte by byte, with `starts` clear as it is.
+        let skip = N - self.tail();
+        if skip == N {
+            self.reset();
+            return;
+        }
         self.len = N - skip;
+        self.advance(skip);
+    }
+
+    /// [`Accumulator::resync`] with a whole preamble noted in `starts`
+    /// (not 0): the new candidate begins at the first, `skip <= N - 4`,
+    /// and its own preamble is bit 0 after the shift.
+    #[inline(always)]
+    fn skip_to_preamble(&mut self, starts: u64) {
+        let skip = starts.trailing_zeros() as usize;
+        self.starts = starts.wrapping_shr(skip as u32) & !1;
+        self.len = N - skip;
+        self.advance(skip);
+    }
+
+    /// Moves the start of the candidate `skip` bytes on.
+    #[inline(always)]
+    fn advance(&mut self, skip: usize) {
         if self.off + skip > N {
             self.move_back(skip);
         } else {
