@@ -337,31 +337,39 @@ impl Plant {
         let total = self.carry_us.saturating_add(us);
         let n = total / step;
         self.carry_us = total % step;
-        for done in 1..=n {
-            let before = self.at_rest_state();
+        // Integration does not read the clock: it moves by the whole
+        // interval at once (the sum of `n` saturating steps).
+        self.time_us = self.time_us.saturating_add(step.saturating_mul(n));
+        let mut done = 0;
+        while done < n {
+            done += 1;
+            // Moving, a step always changes something: the state is
+            // compared only at rest.
+            let rest = self.at_rest();
+            let before = if rest { self.rest_state() } else { [0; 11] };
             self.integrate();
-            self.time_us = self.time_us.saturating_add(step);
-            if before.is_some() && self.at_rest_state() == before {
+            if rest && self.rest_state() == before {
                 // A step that changed no bit of the state at rest, with the
                 // throttles held: every step after it is the same step.
                 // Skip to the end (the noise streams are not touched by
                 // stepping, only by sensor reads).
-                let rest = step.saturating_mul(n - done);
-                self.time_us = self.time_us.saturating_add(rest);
                 break;
             }
         }
     }
 
-    /// Every bit `integrate` reads or writes, when the rover stands still
-    /// (`None` when it moves: then a step always changes something, and
-    /// the comparison is not worth its cost).
-    fn at_rest_state(&self) -> Option<[u64; 11]> {
-        if self.speed != 0.0 || self.yaw_rate != 0.0 {
-            return None;
-        }
+    /// Whether the rover stands still (then a step may change nothing).
+    #[inline]
+    fn at_rest(&self) -> bool {
+        self.speed == 0.0 && self.yaw_rate == 0.0
+    }
+
+    /// Every bit `integrate` reads or writes, taken when the rover stands
+    /// still (equal before and after a step only if it still does).
+    #[inline]
+    fn rest_state(&self) -> [u64; 11] {
         let [m0, m1, m2, m3] = self.motors.map(|m| m.current().to_bits());
-        Some([
+        [
             self.pose.x_m.to_bits(),
             self.pose.y_m.to_bits(),
             self.pose.heading_rad.to_bits(),
@@ -373,7 +381,7 @@ impl Plant {
             m1,
             m2,
             m3,
-        ])
+        ]
     }
 
     /// One fixed step: motor currents, body dynamics, friction, walls.
@@ -387,19 +395,37 @@ impl Plant {
         let side_speed = [v0 - w0 * d.half_track, v0 + w0 * d.half_track];
 
         // Electrical step and drive forces (viscous friction included).
-        let mut force = [0.0_f64; 2];
-        for ((motor, &throttle), side) in
-            self.motors.iter_mut().zip(&self.throttles).zip(MOTOR_SIDE)
-        {
-            let (s, f) = match side {
-                Side::Left => (side_speed[0], &mut force[0]),
-                Side::Right => (side_speed[1], &mut force[1]),
-            };
-            let wheel = s / r;
-            motor.step_current(&p, bridge_voltage(throttle, battery), wheel, d.decay);
-            *f += motor.wheel_torque(&p, wheel) / r;
-        }
-        let [fl, fr] = force;
+        let [fl, fr] = if self.uniform_drive(side_speed) {
+            // Four motors with the same inputs (throttle, wheel speed,
+            // current): one computation stands for all four, bit for bit.
+            let wheel = side_speed[0] / r;
+            let mut motor = self.motors[0];
+            motor.step_current(
+                &p,
+                bridge_voltage(self.throttles[0], battery),
+                wheel,
+                d.decay,
+            );
+            let t = motor.wheel_torque(&p, wheel) / r;
+            self.motors = [motor; 4];
+            // The sum the loop below makes: left, then right, in motor order.
+            let f = 0.0 + t + t;
+            [f, f]
+        } else {
+            let mut force = [0.0_f64; 2];
+            for ((motor, &throttle), side) in
+                self.motors.iter_mut().zip(&self.throttles).zip(MOTOR_SIDE)
+            {
+                let (s, f) = match side {
+                    Side::Left => (side_speed[0], &mut force[0]),
+                    Side::Right => (side_speed[1], &mut force[1]),
+                };
+                let wheel = s / r;
+                motor.step_current(&p, bridge_voltage(throttle, battery), wheel, d.decay);
+                *f += motor.wheel_torque(&p, wheel) / r;
+            }
+            force
+        };
         let v = v0 + d.h * (fl + fr) * d.inv_mass;
         let w = w0 + d.h * (fr - fl) * d.half_track * d.inv_yaw;
 
@@ -433,6 +459,21 @@ impl Plant {
         self.accel = (v - v0) / d.h;
         self.speed = v;
         self.yaw_rate = w;
+    }
+
+    /// Whether all four motors see the same inputs this step: one
+    /// throttle, one wheel speed on both sides, one current (by their bits).
+    #[inline]
+    fn uniform_drive(&self, side_speed: [f64; 2]) -> bool {
+        let [t0, t1, t2, t3] = self.throttles;
+        let [c0, c1, c2, c3] = self.motors.map(|m| m.current().to_bits());
+        t0 == t1
+            && t1 == t2
+            && t2 == t3
+            && side_speed[0].to_bits() == side_speed[1].to_bits()
+            && c0 == c1
+            && c1 == c2
+            && c2 == c3
     }
 
     fn fits(&mut self, pose: &Pose) -> bool {
