@@ -595,8 +595,33 @@ impl<B: Board> Device<B> {
                 }
                 Feed::Dropped { rest: r, .. } => rest = r,
             }
+            // Nothing left: feeding no bytes would change nothing.
+            if rest.is_empty() {
+                break;
+            }
         }
         self.sync_inter_byte();
+    }
+
+    /// Feeds UART bytes that arrived at `now` up to the end of the first
+    /// frame or dropped candidate among them, and returns the bytes not
+    /// fed yet. It does what [`Device::handle`] with [`Input::Uart`] of the
+    /// bytes fed does; a host that takes the outputs between calls gets
+    /// each response before the next frame is run (as when the bytes come
+    /// one frame at a time).
+    pub fn handle_uart_frame<'a>(&mut self, now: Instant, bytes: &'a [u8]) -> &'a [u8] {
+        self.handle_timeout(now);
+        let now_us = self.now.as_micros();
+        let rest = match self.uart.feed_at(now_us, bytes) {
+            Feed::Consumed => &[],
+            Feed::Frame { frame, rest } => {
+                self.run_and_respond(Origin::Uart, frame.command_id, &frame.mailbox);
+                rest
+            }
+            Feed::Dropped { rest, .. } => rest,
+        };
+        self.sync_inter_byte();
+        rest
     }
 
     // ---- commands --------------------------------------------------------
