@@ -453,7 +453,13 @@ impl Twin {
                     if over > 0 {
                         self.uart_out.drain(..over.min(self.uart_out.len()));
                     }
-                    self.uart_out.extend_from_slice(&bytes);
+                    if self.uart_out.capacity() == 0 {
+                        // Taken by `take_uart_output`: a buffer of the
+                        // frame's size at once, not grown to it.
+                        self.uart_out = bytes.to_vec();
+                    } else {
+                        self.uart_out.extend_from_slice(&bytes);
+                    }
                 }
                 Output::BleNotify(n) => self.notify(n),
                 Output::Ble(action) => {
@@ -573,6 +579,15 @@ impl Twin {
         let now = self.now;
         let at = Instant::from_micros(now);
         let mut rest = bytes;
+        if !self.tracing() {
+            // No trace to write the frames to: the firmware splits the
+            // bytes at frame boundaries itself, as the observer would.
+            while !rest.is_empty() {
+                rest = self.dev.handle_uart_frame(at, rest);
+                self.drain();
+            }
+            return;
+        }
         while !rest.is_empty() {
             // The observer sees the bytes as the firmware will; each piece
             // up to a frame boundary goes in on its own so the trace puts
