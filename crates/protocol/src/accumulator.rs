@@ -310,6 +310,23 @@ impl<const N: usize> Accumulator<N> {
     /// Feeds `input`, stopping at the first complete or dropped frame.
     #[inline]
     pub fn feed<'a>(&mut self, input: &'a [u8]) -> Feed<'a, [u8; N]> {
+        // The case that repeats on a clean stream: nothing held, and the
+        // input starts with a whole valid frame. The general path would
+        // take its preamble, then its body (XOR 0 with the checksum), and
+        // hand it out; the same state results.
+        if self.len == 0 {
+            if let (Some(frame), Some(rest)) = (input.get(..N), input.get(N..)) {
+                let body = frame.get(PREAMBLE.len()..).unwrap_or(&[]);
+                if frame.starts_with(&PREAMBLE) && crate::crc::xor8(body) == 0 {
+                    let mut out = [0; N];
+                    out.copy_from_slice(frame);
+                    self.clear();
+                    self.stats.bytes += N as u64;
+                    self.stats.frames += 1;
+                    return Feed::Frame { frame: out, rest };
+                }
+            }
+        }
         // The case that repeats on hostile input (a candidate every few
         // bytes): inside a candidate, with the rest of it in `input`.
         if self.len >= PREAMBLE.len() {

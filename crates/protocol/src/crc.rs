@@ -11,7 +11,18 @@
 /// ```
 #[must_use]
 pub fn xor8(data: &[u8]) -> u8 {
-    data.iter().fold(0, |acc, b| acc ^ b)
+    // Eight bytes at a time, folded at the end (XOR is associative).
+    let words = data.chunks_exact(8);
+    let rest = words.remainder();
+    let wide = words.fold(0u64, |acc, w| {
+        acc ^ u64::from_le_bytes(<[u8; 8]>::try_from(w).unwrap_or([0; 8]))
+    });
+    let wide = wide ^ (wide >> 32);
+    let wide = wide ^ (wide >> 16);
+    let wide = wide ^ (wide >> 8);
+    #[allow(clippy::cast_possible_truncation)]
+    let folded = wide as u8;
+    rest.iter().fold(folded, |acc, b| acc ^ b)
 }
 
 #[cfg(test)]
