@@ -243,14 +243,23 @@ pub fn ideal_adc_code(amps: f64, gain: CsaGain) -> u16 {
 }
 
 fn code_from_volts(v: f64) -> u16 {
-    let code = (v / ADC_VREF * 4096.0).round();
+    let code = v / ADC_VREF * 4096.0;
     if code.is_nan() {
         return 2048;
     }
-    // Clamped to 0..=4095, so the cast is exact.
+    // Rounding (half away from zero) then clamping to 0..=4095 is clamping
+    // then rounding: the bounds are whole numbers. In that range the
+    // rounding is the truncation plus one when the fraction (exact) is a
+    // half or more, without a call to `round`.
+    let code = code.clamp(0.0, f64::from(ADC_MAX));
+    // In 0..=4095, so the cast truncates exactly.
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    let c = code.clamp(0.0, f64::from(ADC_MAX)) as u16;
-    c
+    let whole = code as u16;
+    if code - f64::from(whole) >= 0.5 {
+        whole.saturating_add(1)
+    } else {
+        whole
+    }
 }
 
 /// The current an ADC code stands for at `gain`, amperes (the inverse of
@@ -391,6 +400,39 @@ mod tests {
             assert!((back - 0.5 * fs).abs() < f64::from(g.full_scale_amps()) / 2000.0);
         }
         assert_eq!(ideal_adc_code(f64::NAN, CsaGain::G2), 2048);
+    }
+
+    #[test]
+    fn adc_code_rounds_as_round_then_clamp() {
+        let reference = |v: f64| {
+            let code = (v / ADC_VREF * 4096.0).round();
+            if code.is_nan() {
+                return 2048;
+            }
+            code.clamp(0.0, f64::from(ADC_MAX)) as u16
+        };
+        let mut values = vec![
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+            f64::MIN,
+            f64::MIN_POSITIVE,
+            -1e-300,
+            1e300,
+        ];
+        // Every half code, its neighbours, and points between.
+        for k in -20..=8210 {
+            let v = f64::from(k) * 0.5 * ADC_VREF / 4096.0;
+            values.extend([v, v.next_up(), v.next_down(), v + 1e-7, v - 1e-7]);
+        }
+        let mut rng = crate::rng::SimRng::new(5, crate::rng::Stream::Other(77));
+        values.extend((0..20_000).map(|_| rng.symmetric() * 4.0));
+        for v in values {
+            assert_eq!(code_from_volts(v), reference(v), "{v:e}");
+        }
     }
 
     #[test]
