@@ -648,6 +648,9 @@ impl Plant {
 /// rest within the step but never push it past zero. Returns the forward
 /// speed and yaw rate after friction.
 fn coulomb(d: &Derived, v: f64, w: f64) -> (f64, f64) {
+    if let Some(vw) = coulomb_straight(d, v, w) {
+        return vw;
+    }
     if let Some(vw) = coulomb_sliding(d, v, w) {
         return vw;
     }
@@ -703,6 +706,24 @@ fn coulomb(d: &Derived, v: f64, w: f64) -> (f64, f64) {
     }
 
     (v, w)
+}
+
+/// [`coulomb_sliding`] for a rover going straight (`w` is `+0.0`, `v` is
+/// finite and not zero), with what its arithmetic comes to there worked
+/// out: both sides move at `v` (`v -/+ 0 * half_track` is `v`), take the
+/// same impulse `p`, so `w1` is `+0.0 + (p - p) * ...`, `+0.0`, within the
+/// yaw's stop: `w2` is `0.0`, and both sides end at `v1`. `None` where
+/// [`coulomb_sliding`] gives `None` (a side would stop), and where the
+/// shortcut does not apply.
+#[inline]
+fn coulomb_straight(d: &Derived, v: f64, w: f64) -> Option<(f64, f64)> {
+    if w.to_bits() != 0 || !v.is_finite() || v == 0.0 {
+        return None;
+    }
+    let p = -v.signum() * d.side_impulse;
+    let v1 = v + (p + p) * d.inv_mass;
+    let same = (v > 0.0 && v1 > 0.0) || (v < 0.0 && v1 < 0.0);
+    same.then_some((v1, 0.0))
 }
 
 /// The common case in one pass: both sides keep sliding the way they go
