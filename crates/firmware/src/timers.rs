@@ -46,12 +46,22 @@ impl Timer {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Timers {
     at: [Option<Instant>; COUNT],
+    /// Bit `i`: slot `i` is armed. The scans look at armed slots only
+    /// (none, most of the time).
+    armed: u8,
 }
 
 impl Timers {
     pub(crate) fn set(&mut self, t: Timer, at: Option<Instant>) {
-        if let Some(slot) = self.at.get_mut(t.slot()) {
+        let i = t.slot();
+        if let Some(slot) = self.at.get_mut(i) {
             *slot = at;
+            let bit = 1u8 << i;
+            if at.is_some() {
+                self.armed |= bit;
+            } else {
+                self.armed &= !bit;
+            }
         }
     }
 
@@ -65,6 +75,22 @@ impl Timers {
 
     pub(crate) fn clear_all(&mut self) {
         self.at = [None; COUNT];
+        self.armed = 0;
+    }
+
+    /// The armed slots with their deadlines, lowest slot first.
+    fn armed(&self) -> impl Iterator<Item = (usize, Instant)> + '_ {
+        let mut bits = self.armed;
+        core::iter::from_fn(move || {
+            while bits != 0 {
+                let i = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                if let Some(Some(at)) = self.at.get(i) {
+                    return Some((i, *at));
+                }
+            }
+            None
+        })
     }
 
     pub(crate) fn get(&self, t: Timer) -> Option<Instant> {
@@ -73,16 +99,16 @@ impl Timers {
 
     /// The earliest deadline.
     pub(crate) fn next(&self) -> Option<Instant> {
-        self.at.iter().flatten().min().copied()
+        self.armed().map(|(_, at)| at).min()
     }
 
     /// The timer with the earliest deadline at or before `now` (ties go to
     /// the lower slot), with its deadline.
     pub(crate) fn next_due(&self, now: Instant) -> Option<(Timer, Instant)> {
         let mut best: Option<(Timer, Instant)> = None;
-        for (t, at) in Timer::ALL.iter().zip(self.at.iter()) {
-            if let Some(at) = *at {
-                if at <= now && best.is_none_or(|(_, b)| at < b) {
+        for (i, at) in self.armed() {
+            if at <= now && best.is_none_or(|(_, b)| at < b) {
+                if let Some(t) = Timer::ALL.get(i) {
                     best = Some((*t, at));
                 }
             }
@@ -116,6 +142,34 @@ mod tests {
         assert_eq!(t.get(Timer::Telemetry), Some(Instant::from_millis(30)));
         t.clear_all();
         assert_eq!(t.next(), None);
+    }
+
+    #[test]
+    fn scans_see_every_armed_slot_and_only_those() {
+        let mut t = Timers::default();
+        let naive = |t: &Timers| t.at.iter().flatten().min().copied();
+        for k in 0u64..200 {
+            let timer = Timer::ALL[(k * 5 % 8) as usize];
+            if k % 3 == 0 {
+                t.clear(timer);
+            } else {
+                t.arm(timer, Instant::from_millis(1000 - k * 7 % 300));
+            }
+            if k % 50 == 49 {
+                t.clear_all();
+            }
+            assert_eq!(t.next(), naive(&t));
+            let now = Instant::from_millis(800 + k % 100);
+            let due = Timer::ALL
+                .iter()
+                .zip(t.at.iter())
+                .filter_map(|(tm, at)| at.filter(|a| *a <= now).map(|a| (*tm, a)))
+                .fold(None, |best: Option<(Timer, Instant)>, (tm, a)| match best {
+                    Some((_, b)) if b <= a => best,
+                    _ => Some((tm, a)),
+                });
+            assert_eq!(t.next_due(now), due);
+        }
     }
 
     #[test]
