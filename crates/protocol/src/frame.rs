@@ -223,14 +223,22 @@ impl SensorBlock {
     /// The block's 30 wire bytes.
     #[must_use]
     pub fn to_bytes(&self) -> [u8; SensorBlock::LEN] {
+        // Every offset a constant: straight stores, no loop.
         let mut out = [0u8; SensorBlock::LEN];
-        for (i, v) in self.accel.iter().chain(self.gyro.iter()).enumerate() {
-            put(&mut out, i * 2, &v.to_le_bytes());
-        }
+        let [a0, a1, a2] = self.accel;
+        let [g0, g1, g2] = self.gyro;
+        let [c0, c1, c2, c3] = self.currents;
+        put(&mut out, 0, &a0.to_le_bytes());
+        put(&mut out, 2, &a1.to_le_bytes());
+        put(&mut out, 4, &a2.to_le_bytes());
+        put(&mut out, 6, &g0.to_le_bytes());
+        put(&mut out, 8, &g1.to_le_bytes());
+        put(&mut out, 10, &g2.to_le_bytes());
         put(&mut out, 12, &self.tof_mm.to_le_bytes());
-        for (i, c) in self.currents.iter().enumerate() {
-            put(&mut out, 14 + i * 4, &c.to_le_bytes());
-        }
+        put(&mut out, 14, &c0.to_le_bytes());
+        put(&mut out, 18, &c1.to_le_bytes());
+        put(&mut out, 22, &c2.to_le_bytes());
+        put(&mut out, 26, &c3.to_le_bytes());
         out
     }
 }
