@@ -342,6 +342,13 @@ impl Plant {
         self.time_us = self.time_us.saturating_add(step.saturating_mul(n));
         let mut done = 0;
         while done < n {
+            // Driving straight, the short step.
+            if !self.at_rest() {
+                done += self.straight_steps(n - done);
+                if done >= n {
+                    break;
+                }
+            }
             done += 1;
             // Moving, a step always changes something: the state is
             // compared only at rest.
@@ -356,6 +363,81 @@ impl Plant {
                 break;
             }
         }
+    }
+
+    /// Up to `max` steps of a rover driving straight (yaw rate `+0.0`,
+    /// speed finite and not zero) on four motors with the same throttle and
+    /// current, sliding, and not reaching a wall: [`Plant::integrate`]'s
+    /// arithmetic, operation for operation, with what it comes to there
+    /// (both sides at `v`, one motor for four, [`coulomb_straight`], a
+    /// step that fits) and the rest left out. A step that leaves that case
+    /// is not taken (nothing is written): `integrate` does it. Returns the
+    /// number of steps taken.
+    #[inline(never)]
+    fn straight_steps(&mut self, max: u64) -> u64 {
+        let [t0, t1, t2, t3] = self.throttles;
+        let [c0, c1, c2, c3] = self.motors.map(|m| m.current().to_bits());
+        let mut v0 = self.speed;
+        let w0 = self.yaw_rate;
+        if !(t0 == t1 && t1 == t2 && t2 == t3 && c0 == c1 && c1 == c2 && c2 == c3)
+            || w0.to_bits() != 0
+            || !v0.is_finite()
+            || v0 == 0.0
+        {
+            return 0;
+        }
+        let d = self.d;
+        let p = self.cfg.motor;
+        let r = self.cfg.vehicle.wheel_radius_m;
+        let volts = bridge_voltage(t0, self.cfg.battery_v);
+        let mut motor = self.motors[0];
+        let mut pose = self.pose;
+        let mut accel = self.accel;
+        let mut taken = 0;
+        // At the top of each pass: the yaw rate is +0.0 (`w0`), the speed
+        // `v0` finite and not zero, the four currents `motor`'s.
+        while taken < max {
+            // Both sides at `v0 - w0 * half_track`.
+            let wheel = (v0 - w0 * d.half_track) / r;
+            let mut m = motor;
+            m.step_current(&p, volts, wheel, d.decay);
+            let t = m.wheel_torque(&p, wheel) / r;
+            let f = 0.0 + t + t;
+            let (fl, fr) = (f, f);
+            let v = v0 + d.h * (fl + fr) * d.inv_mass;
+            let w = w0 + d.h * (fr - fl) * d.half_track * d.inv_yaw;
+            // `coulomb`'s first pass; it gives a yaw rate of +0.0 and a
+            // speed of the sign of `v`, finite and smaller.
+            let Some((v1, w1)) = coulomb_straight(&d, v, w) else {
+                break;
+            };
+            // `moved(v1, w1, 1.0)`.
+            let h = d.h * 1.0;
+            let mid = pose.heading_rad + 0.5 * w1 * h;
+            let (sin, cos) = self.trig.sin_cos(mid);
+            let next = Pose {
+                x_m: pose.x_m + v1 * cos * h,
+                y_m: pose.y_m + v1 * sin * h,
+                heading_rad: wrap_angle(pose.heading_rad + w1 * h),
+            };
+            if !self.fits(&next) {
+                break;
+            }
+            motor = m;
+            pose = next;
+            accel = (v1 - v0) / d.h;
+            v0 = v1;
+            taken += 1;
+        }
+        if taken > 0 {
+            self.motors = [motor; 4];
+            self.pose = pose;
+            self.contact = false;
+            self.accel = accel;
+            self.speed = v0;
+            self.yaw_rate = 0.0;
+        }
+        taken
     }
 
     /// Whether the rover stands still (then a step may change nothing).
@@ -476,6 +558,7 @@ impl Plant {
             && c2 == c3
     }
 
+    #[inline(always)]
     fn fits(&mut self, pose: &Pose) -> bool {
         let trig = &mut self.trig;
         self.cfg
@@ -996,6 +1079,67 @@ mod tests {
         assert_ne!(a, c);
         // The physics itself is noise-free: only readings differ.
         assert_eq!(pa, pc);
+    }
+
+    /// [`Plant::run`] without [`Plant::straight_steps`]: every step by
+    /// [`Plant::integrate`].
+    fn run_general(p: &mut Plant, us: u64, throttles: [i8; 4]) {
+        p.throttles = throttles.map(|t| t.clamp(-100, 100));
+        let step = u64::from(p.cfg.step_us);
+        let total = p.carry_us.saturating_add(us);
+        let n = total / step;
+        p.carry_us = total % step;
+        p.time_us = p.time_us.saturating_add(step.saturating_mul(n));
+        for _ in 0..n {
+            let rest = p.at_rest();
+            let before = rest.then(|| p.rest_state());
+            p.integrate();
+            if before.is_some_and(|b| p.rest_state() == b) {
+                break;
+            }
+        }
+    }
+
+    fn state_bits(p: &Plant) -> Vec<u64> {
+        let mut v = vec![
+            p.time_us,
+            p.carry_us,
+            p.pose.x_m.to_bits(),
+            p.pose.y_m.to_bits(),
+            p.pose.heading_rad.to_bits(),
+            p.speed.to_bits(),
+            p.yaw_rate.to_bits(),
+            p.accel.to_bits(),
+            u64::from(p.contact),
+        ];
+        v.extend(p.motors.iter().map(|m| m.current().to_bits()));
+        v
+    }
+
+    #[test]
+    fn straight_steps_change_no_bit() {
+        for heading in [0.0, -0.0, 30.0, 90.0, 180.0, -135.0] {
+            let cfg = PlantConfig {
+                start: Some(Pose::new(1.5, 1.0, heading)),
+                ..PlantConfig::default()
+            };
+            let mut fast = Plant::new(cfg.clone()).unwrap();
+            let mut general = Plant::new(cfg).unwrap();
+            for k in 0..3000i64 {
+                // Sweeps of equal throttles (into the walls and back), with
+                // turns and unequal sides now and then.
+                let t = i8::try_from((k / 7) % 201 - 100).unwrap();
+                let throttles = match (k / 300) % 4 {
+                    0 | 2 => [t; 4],
+                    1 => [t, t / 2, t, t / 2],
+                    _ => [t, t, -t, t],
+                };
+                let us = 3_000 + u64::try_from(k % 17).unwrap() * 1_000;
+                fast.run(us, throttles);
+                run_general(&mut general, us, throttles);
+                assert_eq!(state_bits(&fast), state_bits(&general), "{heading} {k}");
+            }
+        }
     }
 
     #[test]
