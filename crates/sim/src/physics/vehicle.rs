@@ -245,6 +245,7 @@ impl VehicleParams {
 
     /// [`VehicleParams::fits_within`] taking `sin_cos` from the caller
     /// (the plant's memo of it).
+    #[inline(always)]
     pub(crate) fn fits_within_by(
         &self,
         arena: &Arena,
