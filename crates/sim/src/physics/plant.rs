@@ -397,12 +397,16 @@ impl Plant {
         // At the top of each pass: the yaw rate is +0.0 (`w0`), the speed
         // `v0` finite and not zero, the four currents `motor`'s.
         while taken < max {
-            // Both sides at `v0 - w0 * half_track`.
-            let wheel = (v0 - w0 * d.half_track) / r;
+            // Both sides at `v0 - w0 * half_track`, which is `v0` itself
+            // (`w0` is +0.0, `half_track` finite, `v0` not zero).
+            let wheel = v0 / r;
             let mut m = motor;
             m.step_current(&p, volts, wheel, d.decay);
             let t = m.wheel_torque(&p, wheel) / r;
-            let f = 0.0 + t + t;
+            // `integrate` sums `0.0 + t + t`; `t + t` differs from it only
+            // in the sign of a zero, which `v0 + ... * (fl + fr) * ...` (for
+            // a `v0` not zero) and `fr - fl` do not see: the same `v`, `w`.
+            let f = t + t;
             let (fl, fr) = (f, f);
             let v = v0 + d.h * (fl + fr) * d.inv_mass;
             let w = w0 + d.h * (fr - fl) * d.half_track * d.inv_yaw;
