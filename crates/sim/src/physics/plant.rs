@@ -393,6 +393,13 @@ impl Plant {
         let mut motor = self.motors[0];
         let mut pose = self.pose;
         let mut accel = self.accel;
+        // `coulomb_straight`'s `(p + p) * inv_mass`, `p` being
+        // `-v.signum() * side_impulse`, for a `v` above and below zero.
+        let slowing = |sign: f64| {
+            let p = -sign * d.side_impulse;
+            (p + p) * d.inv_mass
+        };
+        let (slow_forward, slow_backward) = (slowing(1.0), slowing(-1.0));
         let mut taken = 0;
         // At the top of each pass: the yaw rate is +0.0 (`w0`), the speed
         // `v0` finite and not zero, the four currents `motor`'s.
@@ -410,11 +417,17 @@ impl Plant {
             let (fl, fr) = (f, f);
             let v = v0 + d.h * (fl + fr) * d.inv_mass;
             let w = w0 + d.h * (fr - fl) * d.half_track * d.inv_yaw;
-            // `coulomb`'s first pass; it gives a yaw rate of +0.0 and a
+            // `coulomb`'s first pass, `coulomb_straight`, with the change
+            // of speed of each sign taken once: a yaw rate of +0.0 and a
             // speed of the sign of `v`, finite and smaller.
-            let Some((v1, w1)) = coulomb_straight(&d, v, w) else {
+            if w.to_bits() != 0 || !v.is_finite() || v == 0.0 {
                 break;
-            };
+            }
+            let v1 = v + if v > 0.0 { slow_forward } else { slow_backward };
+            if !((v > 0.0 && v1 > 0.0) || (v < 0.0 && v1 < 0.0)) {
+                break;
+            }
+            let w1 = 0.0;
             // `moved(v1, w1, 1.0)`.
             let h = d.h * 1.0;
             let mid = pose.heading_rad + 0.5 * w1 * h;
