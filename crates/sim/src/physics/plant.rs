@@ -337,31 +337,138 @@ impl Plant {
         let total = self.carry_us.saturating_add(us);
         let n = total / step;
         self.carry_us = total % step;
-        for done in 1..=n {
-            let before = self.at_rest_state();
+        // Integration does not read the clock: it moves by the whole
+        // interval at once (the sum of `n` saturating steps).
+        self.time_us = self.time_us.saturating_add(step.saturating_mul(n));
+        let mut done = 0;
+        while done < n {
+            // Driving straight, the short step.
+            if !self.at_rest() {
+                done += self.straight_steps(n - done);
+                if done >= n {
+                    break;
+                }
+            }
+            done += 1;
+            // Moving, a step always changes something: the state is
+            // compared only at rest.
+            let rest = self.at_rest();
+            let before = if rest { self.rest_state() } else { [0; 11] };
             self.integrate();
-            self.time_us = self.time_us.saturating_add(step);
-            if before.is_some() && self.at_rest_state() == before {
+            if rest && self.rest_state() == before {
                 // A step that changed no bit of the state at rest, with the
                 // throttles held: every step after it is the same step.
                 // Skip to the end (the noise streams are not touched by
                 // stepping, only by sensor reads).
-                let rest = step.saturating_mul(n - done);
-                self.time_us = self.time_us.saturating_add(rest);
                 break;
             }
         }
     }
 
-    /// Every bit `integrate` reads or writes, when the rover stands still
-    /// (`None` when it moves: then a step always changes something, and
-    /// the comparison is not worth its cost).
-    fn at_rest_state(&self) -> Option<[u64; 11]> {
-        if self.speed != 0.0 || self.yaw_rate != 0.0 {
-            return None;
+    /// Up to `max` steps of a rover driving straight (yaw rate `+0.0`,
+    /// speed finite and not zero) on four motors with the same throttle and
+    /// current, sliding, and not reaching a wall: [`Plant::integrate`]'s
+    /// arithmetic, operation for operation, with what it comes to there
+    /// (both sides at `v`, one motor for four, [`coulomb_straight`], a
+    /// step that fits) and the rest left out. A step that leaves that case
+    /// is not taken (nothing is written): `integrate` does it. Returns the
+    /// number of steps taken.
+    #[inline(never)]
+    fn straight_steps(&mut self, max: u64) -> u64 {
+        let [t0, t1, t2, t3] = self.throttles;
+        let [c0, c1, c2, c3] = self.motors.map(|m| m.current().to_bits());
+        let mut v0 = self.speed;
+        let w0 = self.yaw_rate;
+        if !(t0 == t1 && t1 == t2 && t2 == t3 && c0 == c1 && c1 == c2 && c2 == c3)
+            || w0.to_bits() != 0
+            || !v0.is_finite()
+            || v0 == 0.0
+        {
+            return 0;
         }
+        let d = self.d;
+        let p = self.cfg.motor;
+        let r = self.cfg.vehicle.wheel_radius_m;
+        let volts = bridge_voltage(t0, self.cfg.battery_v);
+        let mut motor = self.motors[0];
+        let mut pose = self.pose;
+        let mut accel = self.accel;
+        // `coulomb_straight`'s `(p + p) * inv_mass`, `p` being
+        // `-v.signum() * side_impulse`, for a `v` above and below zero.
+        let slowing = |sign: f64| {
+            let p = -sign * d.side_impulse;
+            (p + p) * d.inv_mass
+        };
+        let (slow_forward, slow_backward) = (slowing(1.0), slowing(-1.0));
+        let mut taken = 0;
+        // At the top of each pass: the yaw rate is +0.0 (`w0`), the speed
+        // `v0` finite and not zero, the four currents `motor`'s.
+        while taken < max {
+            // Both sides at `v0 - w0 * half_track`, which is `v0` itself
+            // (`w0` is +0.0, `half_track` finite, `v0` not zero).
+            let wheel = v0 / r;
+            let mut m = motor;
+            m.step_current(&p, volts, wheel, d.decay);
+            let t = m.wheel_torque(&p, wheel) / r;
+            // `integrate` sums `0.0 + t + t`; `t + t` differs from it only
+            // in the sign of a zero, which `v0 + ... * (fl + fr) * ...` (for
+            // a `v0` not zero) and `fr - fl` do not see: the same `v`, `w`.
+            let f = t + t;
+            let (fl, fr) = (f, f);
+            let v = v0 + d.h * (fl + fr) * d.inv_mass;
+            let w = w0 + d.h * (fr - fl) * d.half_track * d.inv_yaw;
+            // `coulomb`'s first pass, `coulomb_straight`, with the change
+            // of speed of each sign taken once: a yaw rate of +0.0 and a
+            // speed of the sign of `v`, finite and smaller.
+            if w.to_bits() != 0 || !v.is_finite() || v == 0.0 {
+                break;
+            }
+            let v1 = v + if v > 0.0 { slow_forward } else { slow_backward };
+            if !((v > 0.0 && v1 > 0.0) || (v < 0.0 && v1 < 0.0)) {
+                break;
+            }
+            let w1 = 0.0;
+            // `moved(v1, w1, 1.0)`.
+            let h = d.h * 1.0;
+            let mid = pose.heading_rad + 0.5 * w1 * h;
+            let (sin, cos) = self.trig.sin_cos(mid);
+            let next = Pose {
+                x_m: pose.x_m + v1 * cos * h,
+                y_m: pose.y_m + v1 * sin * h,
+                heading_rad: wrap_angle(pose.heading_rad + w1 * h),
+            };
+            if !self.fits(&next) {
+                break;
+            }
+            motor = m;
+            pose = next;
+            accel = (v1 - v0) / d.h;
+            v0 = v1;
+            taken += 1;
+        }
+        if taken > 0 {
+            self.motors = [motor; 4];
+            self.pose = pose;
+            self.contact = false;
+            self.accel = accel;
+            self.speed = v0;
+            self.yaw_rate = 0.0;
+        }
+        taken
+    }
+
+    /// Whether the rover stands still (then a step may change nothing).
+    #[inline]
+    fn at_rest(&self) -> bool {
+        self.speed == 0.0 && self.yaw_rate == 0.0
+    }
+
+    /// Every bit `integrate` reads or writes, taken when the rover stands
+    /// still (equal before and after a step only if it still does).
+    #[inline]
+    fn rest_state(&self) -> [u64; 11] {
         let [m0, m1, m2, m3] = self.motors.map(|m| m.current().to_bits());
-        Some([
+        [
             self.pose.x_m.to_bits(),
             self.pose.y_m.to_bits(),
             self.pose.heading_rad.to_bits(),
@@ -373,7 +480,7 @@ impl Plant {
             m1,
             m2,
             m3,
-        ])
+        ]
     }
 
     /// One fixed step: motor currents, body dynamics, friction, walls.
@@ -387,19 +494,37 @@ impl Plant {
         let side_speed = [v0 - w0 * d.half_track, v0 + w0 * d.half_track];
 
         // Electrical step and drive forces (viscous friction included).
-        let mut force = [0.0_f64; 2];
-        for ((motor, &throttle), side) in
-            self.motors.iter_mut().zip(&self.throttles).zip(MOTOR_SIDE)
-        {
-            let (s, f) = match side {
-                Side::Left => (side_speed[0], &mut force[0]),
-                Side::Right => (side_speed[1], &mut force[1]),
-            };
-            let wheel = s / r;
-            motor.step_current(&p, bridge_voltage(throttle, battery), wheel, d.decay);
-            *f += motor.wheel_torque(&p, wheel) / r;
-        }
-        let [fl, fr] = force;
+        let [fl, fr] = if self.uniform_drive(side_speed) {
+            // Four motors with the same inputs (throttle, wheel speed,
+            // current): one computation stands for all four, bit for bit.
+            let wheel = side_speed[0] / r;
+            let mut motor = self.motors[0];
+            motor.step_current(
+                &p,
+                bridge_voltage(self.throttles[0], battery),
+                wheel,
+                d.decay,
+            );
+            let t = motor.wheel_torque(&p, wheel) / r;
+            self.motors = [motor; 4];
+            // The sum the loop below makes: left, then right, in motor order.
+            let f = 0.0 + t + t;
+            [f, f]
+        } else {
+            let mut force = [0.0_f64; 2];
+            for ((motor, &throttle), side) in
+                self.motors.iter_mut().zip(&self.throttles).zip(MOTOR_SIDE)
+            {
+                let (s, f) = match side {
+                    Side::Left => (side_speed[0], &mut force[0]),
+                    Side::Right => (side_speed[1], &mut force[1]),
+                };
+                let wheel = s / r;
+                motor.step_current(&p, bridge_voltage(throttle, battery), wheel, d.decay);
+                *f += motor.wheel_torque(&p, wheel) / r;
+            }
+            force
+        };
         let v = v0 + d.h * (fl + fr) * d.inv_mass;
         let w = w0 + d.h * (fr - fl) * d.half_track * d.inv_yaw;
 
@@ -435,6 +560,22 @@ impl Plant {
         self.yaw_rate = w;
     }
 
+    /// Whether all four motors see the same inputs this step: one
+    /// throttle, one wheel speed on both sides, one current (by their bits).
+    #[inline]
+    fn uniform_drive(&self, side_speed: [f64; 2]) -> bool {
+        let [t0, t1, t2, t3] = self.throttles;
+        let [c0, c1, c2, c3] = self.motors.map(|m| m.current().to_bits());
+        t0 == t1
+            && t1 == t2
+            && t2 == t3
+            && side_speed[0].to_bits() == side_speed[1].to_bits()
+            && c0 == c1
+            && c1 == c2
+            && c2 == c3
+    }
+
+    #[inline(always)]
     fn fits(&mut self, pose: &Pose) -> bool {
         let trig = &mut self.trig;
         self.cfg
@@ -607,6 +748,9 @@ impl Plant {
 /// rest within the step but never push it past zero. Returns the forward
 /// speed and yaw rate after friction.
 fn coulomb(d: &Derived, v: f64, w: f64) -> (f64, f64) {
+    if let Some(vw) = coulomb_straight(d, v, w) {
+        return vw;
+    }
     if let Some(vw) = coulomb_sliding(d, v, w) {
         return vw;
     }
@@ -662,6 +806,24 @@ fn coulomb(d: &Derived, v: f64, w: f64) -> (f64, f64) {
     }
 
     (v, w)
+}
+
+/// [`coulomb_sliding`] for a rover going straight (`w` is `+0.0`, `v` is
+/// finite and not zero), with what its arithmetic comes to there worked
+/// out: both sides move at `v` (`v -/+ 0 * half_track` is `v`), take the
+/// same impulse `p`, so `w1` is `+0.0 + (p - p) * ...`, `+0.0`, within the
+/// yaw's stop: `w2` is `0.0`, and both sides end at `v1`. `None` where
+/// [`coulomb_sliding`] gives `None` (a side would stop), and where the
+/// shortcut does not apply.
+#[inline]
+fn coulomb_straight(d: &Derived, v: f64, w: f64) -> Option<(f64, f64)> {
+    if w.to_bits() != 0 || !v.is_finite() || v == 0.0 {
+        return None;
+    }
+    let p = -v.signum() * d.side_impulse;
+    let v1 = v + (p + p) * d.inv_mass;
+    let same = (v > 0.0 && v1 > 0.0) || (v < 0.0 && v1 < 0.0);
+    same.then_some((v1, 0.0))
 }
 
 /// The common case in one pass: both sides keep sliding the way they go
@@ -934,6 +1096,67 @@ mod tests {
         assert_ne!(a, c);
         // The physics itself is noise-free: only readings differ.
         assert_eq!(pa, pc);
+    }
+
+    /// [`Plant::run`] without [`Plant::straight_steps`]: every step by
+    /// [`Plant::integrate`].
+    fn run_general(p: &mut Plant, us: u64, throttles: [i8; 4]) {
+        p.throttles = throttles.map(|t| t.clamp(-100, 100));
+        let step = u64::from(p.cfg.step_us);
+        let total = p.carry_us.saturating_add(us);
+        let n = total / step;
+        p.carry_us = total % step;
+        p.time_us = p.time_us.saturating_add(step.saturating_mul(n));
+        for _ in 0..n {
+            let rest = p.at_rest();
+            let before = rest.then(|| p.rest_state());
+            p.integrate();
+            if before.is_some_and(|b| p.rest_state() == b) {
+                break;
+            }
+        }
+    }
+
+    fn state_bits(p: &Plant) -> Vec<u64> {
+        let mut v = vec![
+            p.time_us,
+            p.carry_us,
+            p.pose.x_m.to_bits(),
+            p.pose.y_m.to_bits(),
+            p.pose.heading_rad.to_bits(),
+            p.speed.to_bits(),
+            p.yaw_rate.to_bits(),
+            p.accel.to_bits(),
+            u64::from(p.contact),
+        ];
+        v.extend(p.motors.iter().map(|m| m.current().to_bits()));
+        v
+    }
+
+    #[test]
+    fn straight_steps_change_no_bit() {
+        for heading in [0.0, -0.0, 30.0, 90.0, 180.0, -135.0] {
+            let cfg = PlantConfig {
+                start: Some(Pose::new(1.5, 1.0, heading)),
+                ..PlantConfig::default()
+            };
+            let mut fast = Plant::new(cfg.clone()).unwrap();
+            let mut general = Plant::new(cfg).unwrap();
+            for k in 0..3000i64 {
+                // Sweeps of equal throttles (into the walls and back), with
+                // turns and unequal sides now and then.
+                let t = i8::try_from((k / 7) % 201 - 100).unwrap();
+                let throttles = match (k / 300) % 4 {
+                    0 | 2 => [t; 4],
+                    1 => [t, t / 2, t, t / 2],
+                    _ => [t, t, -t, t],
+                };
+                let us = 3_000 + u64::try_from(k % 17).unwrap() * 1_000;
+                fast.run(us, throttles);
+                run_general(&mut general, us, throttles);
+                assert_eq!(state_bits(&fast), state_bits(&general), "{heading} {k}");
+            }
+        }
     }
 
     #[test]
