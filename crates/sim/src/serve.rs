@@ -98,6 +98,13 @@ pub const MAX_SPEED_HOLD: Duration = Duration::from_millis(20);
 /// activity while the host is quiet, µs.
 pub const MAX_IDLE_RUN_US: u64 = 60_000_000;
 
+/// After a paced link's last byte, how long the loop keeps polling without
+/// sleeping for the host's next command. A host that waits for each answer
+/// (the SDK, pyserial) writes its next frame within tens of microseconds;
+/// waking from a sleep for it would add a scheduler wake-up to every round
+/// trip, which the wire of a real UART does not have.
+pub const PACED_TURNAROUND: Duration = Duration::from_millis(2);
+
 /// The longest one [`Server::step`] waits, so the loop sees a shutdown
 /// request promptly.
 pub const MAX_WAIT: Duration = Duration::from_millis(20);
@@ -186,6 +193,8 @@ pub struct Server {
     buf: Vec<u8>,
     last_activity: Instant,
     last_activity_us: u64,
+    /// When a paced link last had bytes on the wire.
+    last_on_wire: Option<Instant>,
     keys: Option<keys::Keyboard>,
     #[cfg(feature = "hci")]
     hci: Option<hci::Bridge>,
@@ -257,6 +266,7 @@ impl Server {
             buf: Vec::new(),
             last_activity: Instant::now(),
             last_activity_us: 0,
+            last_on_wire: None,
             keys: None,
             #[cfg(feature = "hci")]
             hci: None,

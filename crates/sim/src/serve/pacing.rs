@@ -16,12 +16,32 @@ impl Server {
         let now = self.twin.now();
         self.exchange(now)?;
         self.poll_keys();
-        let next = [self.twin.next_deadline(), self.link_deadline()]
+        let on_wire = self.link_deadline();
+        if on_wire.is_some() && self.paced() {
+            self.last_on_wire = Some(Instant::now());
+        }
+        let next = [self.twin.next_deadline(), on_wire]
             .into_iter()
             .flatten()
             .min();
         let wait = next.map_or(MAX_WAIT, |t| self.pacer.time_until(t));
+        if on_wire.is_none()
+            && self
+                .last_on_wire
+                .is_some_and(|t| t.elapsed() < PACED_TURNAROUND)
+        {
+            // A host that waits for each answer writes its next command
+            // within this window of the answer's last byte: poll for it
+            // without sleeping (no wake-up latency on the command's start),
+            // as the loop does between paced bytes anyway.
+            return Ok(());
+        }
         self.wait(wait)
+    }
+
+    /// Whether a link paces its bytes at a baud rate.
+    fn paced(&self) -> bool {
+        self.ports.iter().any(|p| p.link.baud().is_some())
     }
 
     pub(super) fn step_max(&mut self) -> Result<(), ServeError> {
