@@ -171,7 +171,7 @@ pub fn render(r: &Report) -> String {
 
 /// What each change bought, as measured when it was made (before and after
 /// in one session, the command given).
-const NOTES: [&str; 6] = [
+const NOTES: [&str; 9] = [
     "Accumulators: a rejected candidate is not rescanned. Where each preamble ends \
      inside a candidate (a bit per offset) and the running XOR there are noted as the \
      bytes arrive, so the next candidate is found by `trailing_zeros` and checked by one \
@@ -197,6 +197,42 @@ const NOTES: [&str; 6] = [
      a digest of every response byte and the plant's pose, speed and yaw rate every \
      10 ms of two seeded two-minute runs, taken before the change, and a seeded trace \
      (`rover sim --trace`) compared equal byte for byte.",
+    "Accumulators, second step: the four bytes that complete a candidate are taken as \
+     one word (stored, XORed and searched for a preamble's end at once); a rejected \
+     candidate moves back by a constant-size copy of one frame, not `memmove`; the \
+     skipped count follows from the other counters instead of being counted at every \
+     byte; a candidate that its last word ends is checked with the state in registers. \
+     Instructions a byte, same session, command / response: back-to-back preambles \
+     36.6 / 36.6 to 18.6 / 17.6, noise 11.1 / 11.1 to 11.1 / 11.1, valid frames \
+     15.4 / 11.1 to 13.8 / 10.1: the preambles at 0.60 / 0.63 of noise (0.30 before). \
+     Divan medians, 1 MiB: preambles 5.93 / 5.67 ms to 2.09 / 2.11 ms. The noise \
+     loop's code is the same, but its time follows where the linker puts it (a \
+     32-byte boundary on this CPU): 1.17 to 1.84 ms for the response accumulator in \
+     that session, at an unchanged instruction count. The property tests against the \
+     reference model and the previous implementation are unchanged and pass.",
+    "Twin, second step (`valgrind --tool=callgrind twin_speed 60`, 47.7 million \
+     instructions before): the plant steps four motors with the same inputs once \
+     (46.9); the firmware stops feeding UART input once it is used up (46.2); without \
+     a trace the twin lets the firmware split its input at frames instead of running \
+     a second accumulator for the observer (42.7); XOR eight bytes at a time and \
+     response fields at constant offsets (40.4, 37.7 with the timer table's mask of \
+     armed slots and the ADC rounding without `round`); a loop of its own for \
+     driving straight, checked bit for bit against the general step by a test, with \
+     friction's change of speed taken once per direction (32.8): 0.69 of before. \
+     `twin_speed 600`, 8 alternating runs on a loaded machine: median 4812x before, \
+     6300x after (1.31). What is left is a chain of three dependent divisions a step \
+     and the sensor noise's `ln` and `sin_cos` (about 14 % of the samples), which no \
+     exact rewrite shortens. The goldens (`golden.rs`, `determinism.rs`) are unchanged \
+     and pass.",
+    "UART, the twin's turnaround: after an answer's last byte a paced twin keeps \
+     polling for 2 ms instead of blocking until the next command wakes it \
+     (`PACED_TURNAROUND` in `crates/sim/src/serve.rs`), so a command's 27 byte times \
+     start without a scheduler wake-up. 3 alternating rounds of 1000 NOPs each, one \
+     client build, quiet machine: median round trip 5.778 / 5.792 / 5.789 ms before, \
+     5.760 / 5.768 / 5.768 ms after; 171.6 to 172.6 commands/s before, 172.7 to 173.0 \
+     after (0.990 of the wire limit). The twin polls without pause between paced bytes already, so \
+     its CPU per wall second is unchanged while a host drives it; idle, it blocks in `poll` \
+     as before.",
     "Tried and dropped: stepping the second motor of a side only when it differs from \
      the first (the divisions halve) bought nothing measurable; the plant's step is a \
      chain of dependent divisions that no exact rewrite shortens.",
@@ -211,20 +247,20 @@ const NOTES: [&str; 6] = [
      460 µs before, 60 to 90 µs after, pyserial 310 to 470 µs; the median round trip \
      unchanged (5.835 to 5.855 ms before, 5.830 to 6.005 ms after, load-dependent).",
     "Unpaced, the SDK needs five calls (clear check, wait for room, write, wait, read) \
-     where pyserial makes four: both are bound by system calls there, so the 0.2 goal is \
-     out of reach without leaving `serialport` (its read and write each poll first; an \
-     own descriptor would save one call, the clear check another).",
-    "UART gap, per round trip over the 66-byte wire time, with `perf trace -a -e \
-     read,write` timestamps on the twin and the client (tracing inflates every part; \
-     300 paced NOPs): client write to the twin reading it 130 µs median, the twin's \
-     first answer byte 147 µs later than 27 byte times after that, its last byte 30 µs \
-     later than 38 byte times after its first, the client holding the last byte 85 µs \
-     after the twin wrote it. Untraced, the same run's figures split it: the unpaced \
-     median round trip (two pty hops, the serve loop, the firmware, two wake-ups) is \
-     71 µs of the paced median's 117 µs over the wire, the rest is the twin's pacing. \
-     The client's share is now one wake-up at the last byte. The twin's is its serve \
-     loop: it starts a command's 27 byte times when it reads the bytes, not when they \
-     were written, and it waits with `poll` in whole milliseconds, which is 0 below \
-     1 ms, so it polls without pause between bytes (its CPU per wall second, above, is about 1): \
-     both in `crates/sim/src/serve` and `link`, left as they are here.",
+     where pyserial makes four. The floor is lower than the goal: a client that makes \
+     only one write, one `select` and one read a command (`bench/raw_ping.py`, \
+     Python's `os` calls, no pyserial) spends 10.7 µs of system time a command \
+     against the unpaced twin (median of 3 rounds of 10 000, 10.4 to 11.9), already \
+     0.25 of pyserial's whole CPU a command in the same run (42.7 µs; the SDK 19.1 µs, \
+     0.45). \
+     `serialport` polls before each write; writing to the descriptor directly would \
+     save that call, but the crate hands out no safe handle to it (the workspace \
+     forbids `unsafe`).",
+    "UART gap that is left, per round trip over the 66-byte wire time (untraced, the \
+     figures above): the unpaced median round trip (two pty hops, the serve loop, the \
+     firmware, the client's wake-up) is what a paced command adds to its wire time, \
+     less the twin's turnaround that the change above removed. The client's share is \
+     one wake-up at the last byte; the pty hops are the kernel's (each write to a pty \
+     is handed to the reader by a worker thread); the rest of the mean over the median \
+     is runs the scheduler delays.",
 ];
