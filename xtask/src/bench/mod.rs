@@ -442,8 +442,10 @@ fn section<T>(title: &str, m: Option<&Measured<T>>, body: impl FnOnce(&T) -> Str
 pub fn render(r: &Report) -> String {
     let mut s = String::from("# Benchmarks\n\n");
     s.push_str(&md::para(
-        "Written by `cargo xtask bench` (figures in `target/bench/figures.json`); \
-         rerun it to refresh every figure. Each figure comes with the command \
+        "Written by `cargo xtask bench` (figures in `target/bench/figures.json`; \
+         those of this report are kept in `bench/figures.json`, so that \
+         `cargo xtask bench --only SECTION --from bench/figures.json` remeasures \
+         one section and keeps the rest); rerun it to refresh every figure. Each figure comes with the command \
          that reproduces it. Absolute numbers depend on the machine and its \
          load; ratios between figures of one run are what to compare.",
     ));
