@@ -259,7 +259,7 @@ fn rover_ping_and_throttle() {
         .count() as u64;
     let cut = trace.drops(mark, "timeout") as u64;
     assert_eq!(
-        count - sent_by_board,
+        count.saturating_sub(sent_by_board),
         cut,
         "NOPs unanswered by the board without a D4 discard: {v}"
     );
@@ -329,6 +329,10 @@ fn every_guide_example_frame_answers_success() {
 fn unknown_id_is_inv_cmd_and_throttle_101_is_inv_param_with_no_motor_moved() {
     let Some((_g, b)) = take() else { return };
     let mut link = BoardPort::open(&b);
+    // The trace comes over the board's second UART, a little after the
+    // answers: marked before the first command, it holds exactly the three
+    // answers below once they are all in.
+    let mark = link.trace.mark();
     let r =
         link.ask_bytes(&CommandFrame::new(CommandId::from(0x0042), [0; MAILBOX_LEN]).to_bytes());
     assert_eq!(
@@ -337,7 +341,6 @@ fn unknown_id_is_inv_cmd_and_throttle_101_is_inv_param_with_no_motor_moved() {
     );
 
     // D6: 101 % is refused whole; no motor moves.
-    let mark = link.trace.mark();
     let mut mailbox = [0u8; MAILBOX_LEN];
     mailbox[0] = 101;
     let r = link.ask_bytes(&CommandFrame::new(CommandId::SetMotor1, mailbox).to_bytes());
@@ -349,13 +352,23 @@ fn unknown_id_is_inv_cmd_and_throttle_101_is_inv_param_with_no_motor_moved() {
     mailbox[..4].copy_from_slice(&[10, 20, 101, 30]);
     let r = link.ask_bytes(&CommandFrame::new(CommandId::SetAll, mailbox).to_bytes());
     assert_eq!(r.code, ResponseCode::InvParam);
+    let end = Instant::now() + Duration::from_secs(2);
+    while link.trace.events(mark, "response").len() < 3 && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     std::thread::sleep(Duration::from_millis(100));
     assert_eq!(link.trace.events(mark, "motors"), Vec::<Value>::new());
-    let responses = link.trace.events(mark, "response");
-    assert_eq!(responses.len(), 2, "{responses:?}");
-    assert!(
-        responses.iter().all(|r| r["code"] == 0x00FD),
-        "{responses:?}"
+    let responses: Vec<(Value, Value)> = link
+        .trace
+        .events(mark, "response")
+        .iter()
+        .map(|r| (r["command_id"].clone(), r["code"].clone()))
+        .collect();
+    assert_eq!(
+        responses,
+        [(0x42, 0xFE), (0x03, 0xFD), (0x13, 0xFD)]
+            .map(|(id, code)| (Value::from(id), Value::from(code)))
+            .to_vec()
     );
 }
 
