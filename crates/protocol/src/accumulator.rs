@@ -221,6 +221,30 @@ fn xor_and_find(bytes: &[u8], needle: u8) -> (u8, bool) {
     (x, found)
 }
 
+impl<const N: usize> Accumulator<N> {
+    /// Stores four bytes at buffer position `base`, with the prefix XORs
+    /// through each of them (the running XOR before them being `run`);
+    /// returns the bytes as one little-endian word and those prefix XORs.
+    #[inline(always)]
+    fn store_word(&mut self, base: usize, bytes: [u8; 4], run: u8) -> (u32, u32) {
+        let v = u32::from_le_bytes(bytes);
+        // Byte `k` of `p`: the prefix XOR through byte `k`.
+        let mut p = v ^ (v << 8);
+        p ^= p << 16;
+        p ^= 0x0101_0101 * u32::from(run);
+        let dst = self.buf.as_flattened_mut().get_mut(base..base + 4);
+        let xors = self.xor_at.as_flattened_mut().get_mut(base..base + 4);
+        if let (Some(dst), Some(xors)) = (
+            dst.and_then(|d| <&mut [u8; 4]>::try_from(d).ok()),
+            xors.and_then(|x| <&mut [u8; 4]>::try_from(x).ok()),
+        ) {
+            *dst = bytes;
+            *xors = p.to_le_bytes();
+        }
+        (v, p)
+    }
+}
+
 /// The preamble byte that extends a partial match of `matched` bytes.
 #[inline(always)]
 fn preamble_byte(matched: usize) -> u8 {
@@ -470,20 +494,7 @@ impl<const N: usize> Accumulator<N> {
     ) -> Feed<'a, F> {
         let (off, len, window, mut starts) = (self.off, self.len, self.window, self.starts);
         let base = off + len;
-        let v = u32::from_le_bytes(bytes);
-        // Byte `k` of `p`: the prefix XOR through byte `k`.
-        let mut p = v ^ (v << 8);
-        p ^= p << 16;
-        p ^= 0x0101_0101 * u32::from(self.run);
-        let dst = self.buf.as_flattened_mut().get_mut(base..base + 4);
-        let xors = self.xor_at.as_flattened_mut().get_mut(base..base + 4);
-        if let (Some(dst), Some(xors)) = (
-            dst.and_then(|d| <&mut [u8; 4]>::try_from(d).ok()),
-            xors.and_then(|x| <&mut [u8; 4]>::try_from(x).ok()),
-        ) {
-            *dst = bytes;
-            *xors = p.to_le_bytes();
-        }
+        let (v, p) = self.store_word(base, bytes, self.run);
         if let Some(q) = preamble_in(window, v) {
             starts |= 1u64.wrapping_shl((len + q - 4) as u32);
         }
@@ -582,20 +593,7 @@ impl<const N: usize> Accumulator<N> {
     fn extend_word(&mut self, bytes: [u8; 4]) {
         let (len, run, window) = (self.len, self.run, self.window);
         let base = self.off + len;
-        let v = u32::from_le_bytes(bytes);
-        // Byte `k` of `p`: the prefix XOR through byte `k`.
-        let mut p = v ^ (v << 8);
-        p ^= p << 16;
-        p ^= 0x0101_0101 * u32::from(run);
-        let dst = self.buf.as_flattened_mut().get_mut(base..base + 4);
-        let xors = self.xor_at.as_flattened_mut().get_mut(base..base + 4);
-        if let (Some(dst), Some(xors)) = (
-            dst.and_then(|d| <&mut [u8; 4]>::try_from(d).ok()),
-            xors.and_then(|x| <&mut [u8; 4]>::try_from(x).ok()),
-        ) {
-            *dst = bytes;
-            *xors = p.to_le_bytes();
-        }
+        let (v, p) = self.store_word(base, bytes, run);
         if let Some(q) = preamble_in(window, v) {
             self.starts |= 1u64.wrapping_shl((len + q - 4) as u32);
         }
