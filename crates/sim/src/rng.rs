@@ -16,6 +16,7 @@
 //! ```
 
 use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
 /// The independent random streams of the twin.
@@ -65,7 +66,6 @@ fn mix(mut z: u64) -> u64 {
 #[derive(Debug, Clone)]
 pub struct SimRng {
     inner: Pcg64Mcg,
-    spare_gaussian: Option<f64>,
 }
 
 impl SimRng {
@@ -74,7 +74,6 @@ impl SimRng {
     pub fn new(seed: u64, stream: Stream) -> SimRng {
         SimRng {
             inner: Pcg64Mcg::seed_from_u64(mix(seed ^ mix(stream.id()))),
-            spare_gaussian: None,
         }
     }
 
@@ -112,20 +111,11 @@ impl SimRng {
         self.inner.random_range(0..n)
     }
 
-    /// A standard normal deviate (mean 0, standard deviation 1), by the
-    /// Box-Muller transform; the second value of each pair is kept for the
-    /// next call.
+    /// A standard normal deviate (mean 0, standard deviation 1), by
+    /// `rand_distr`'s ziggurat: most draws cost one 64-bit number and a
+    /// table look-up, no logarithm or sine.
     pub fn gaussian(&mut self) -> f64 {
-        if let Some(z) = self.spare_gaussian.take() {
-            return z;
-        }
-        // 1 - u is in (0, 1], so the logarithm is finite.
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (core::f64::consts::TAU * u2).sin_cos();
-        self.spare_gaussian = Some(r * s);
-        r * c
+        StandardNormal.sample(&mut self.inner)
     }
 
     /// A normal deviate with standard deviation `sigma` (0 when `sigma` is

@@ -16,11 +16,23 @@ pub const TITLE: &str = "Simulator speed factor";
 pub struct Figures {
     /// Virtual seconds simulated.
     pub virtual_s: u64,
+    /// Runs, each on a fresh twin; `factor` is their median.
+    #[serde(default = "one")]
+    pub runs: u32,
     /// Virtual over real seconds.
     pub factor: f64,
     /// The example's output.
     pub printed: String,
 }
+
+fn one() -> u32 {
+    1
+}
+
+/// Runs of the example in one measurement: a run lasts a tenth of a second,
+/// so one preemption moves a single run's figure; the median of several
+/// does not.
+pub const RUNS: u32 = 9;
 
 /// The factor in the example's last line (`... speed factor 7146x`).
 pub fn parse(printed: &str) -> Option<f64> {
@@ -43,6 +55,7 @@ pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
             "twin_speed",
             "--",
             &virtual_s.to_string(),
+            &RUNS.to_string(),
         ]),
         Duration::from_secs(45 * 60),
     )?;
@@ -50,6 +63,7 @@ pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
         .with_context(|| format!("no speed factor in the output of twin_speed:\n{printed}"))?;
     Ok(Measured::Measured(Figures {
         virtual_s,
+        runs: RUNS,
         factor,
         printed,
     }))
@@ -64,11 +78,20 @@ pub fn render(fig: &Figures) -> String {
          without the serve loop or a pseudo-terminal.",
     );
     s.push_str(&md::commands(&[format!(
-        "cargo run --release -p roverhat-sim --example twin_speed -- {}",
-        fig.virtual_s
+        "cargo run --release -p roverhat-sim --example twin_speed -- {} {}",
+        fig.virtual_s, fig.runs
     )]));
+    let what = if fig.runs > 1 {
+        format!(
+            "the median of {} runs, each on a fresh twin (a run lasts about a tenth of a \
+             second, so one preemption moves a single run's figure)",
+            fig.runs
+        )
+    } else {
+        "one run".to_string()
+    };
     s.push_str(&md::para(&format!(
-        "Speed factor: **{}x** real time. The example printed:",
+        "Speed factor: **{}x** real time, {what}. The example printed:",
         f(fig.factor, 0)
     )));
     s.push_str(&format!("```text\n{}\n```\n\n", fig.printed.trim_end()));
@@ -87,6 +110,11 @@ mod tests {
             parse("warming up\n60 virtual s ...: speed factor 12.5x\n\n"),
             Some(12.5)
         );
+        let runs = "run 1 of 3: 600 virtual s ... speed factor 9000x\n\
+                    run 2 of 3: 600 virtual s ... speed factor 11000x\n\
+                    run 3 of 3: 600 virtual s ... speed factor 10000x\n\
+                    median of 3 runs (9000x to 11000x): speed factor 10000x\n";
+        assert_eq!(parse(runs), Some(10000.0));
         assert_eq!(parse("speed factor fast"), None);
         assert_eq!(parse(""), None);
     }

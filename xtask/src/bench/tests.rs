@@ -118,6 +118,7 @@ pub fn report() -> Report {
         })),
         sim_speed: Some(Measured::Measured(sim_speed::Figures {
             virtual_s: 600,
+            runs: 9,
             factor: 7146.0,
             printed: "600 virtual s ... speed factor 7146x\n".into(),
         })),
@@ -275,7 +276,10 @@ fn ratios_are_computed_from_the_figures() {
         &md,
         "<summary>cargo xtask nrf output, nRF52840 image</summary>",
     );
-    has(&md, "Speed factor: **7146x** real time.");
+    has(
+        &md,
+        "Speed factor: **7146x** real time, the median of 9 runs",
+    );
 }
 
 #[test]
@@ -302,7 +306,7 @@ fn each_figure_has_its_command() {
     );
     has(
         &md,
-        "cargo run --release -p roverhat-sim --example twin_speed -- 600\n",
+        "cargo run --release -p roverhat-sim --example twin_speed -- 600 9\n",
     );
     has(&md, "```sh\ncargo xtask footprint\ncargo xtask nrf\n```");
     has(&md, "`cargo xtask qemu --pty-link /tmp/qemu-uart0 &` then ");

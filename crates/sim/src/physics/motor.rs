@@ -164,6 +164,55 @@ pub fn bridge_voltage(throttle: i8, battery_v: f64) -> f64 {
     duty * battery_v
 }
 
+/// [`DcMotor::step_current`] and [`DcMotor::wheel_torque`] for one step
+/// length and one wheel radius, with every constant folded in once: a step
+/// of the plant is then a few multiplications and additions, no division.
+///
+/// The arithmetic is the same model written the other way round: the
+/// current's exact decay towards its steady value as
+/// `keep * i + (1 - keep) * steady`, and the torque over the wheel radius
+/// as a force. Its results agree with the two methods to rounding, not to
+/// the bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotorStep {
+    /// `exp(-h R / L)`: the share of the current that a step keeps.
+    keep: f64,
+    /// `(1 - keep) / R`: steady current per volt, times the share it fills.
+    amps_per_volt: f64,
+    /// Back-EMF current per m/s of ground speed, times the same share.
+    back_amps: f64,
+    /// Ground force per ampere of winding current, N/A.
+    force_per_amp: f64,
+    /// Viscous drag at the ground per m/s, N·s/m.
+    drag: f64,
+}
+
+impl MotorStep {
+    /// The folded constants of motor `p` on wheels of `wheel_radius_m`, for
+    /// a step whose current decay is `decay` (`exp(-h R / L)`).
+    #[must_use]
+    pub fn new(p: &MotorParams, wheel_radius_m: f64, decay: f64) -> MotorStep {
+        let fill = 1.0 - decay;
+        let inv_radius = 1.0 / wheel_radius_m;
+        let inv_res = 1.0 / p.resistance_ohm;
+        let geared = p.gear_efficiency * p.gear_ratio;
+        MotorStep {
+            keep: decay,
+            amps_per_volt: fill * inv_res,
+            back_amps: fill * p.ke_v_s_per_rad * p.gear_ratio * inv_radius * inv_res,
+            force_per_amp: geared * p.ke_v_s_per_rad * inv_radius,
+            drag: geared * p.viscous_friction_nm_s * p.gear_ratio * inv_radius * inv_radius,
+        }
+    }
+
+    /// What a bridge voltage contributes to the next current: computed
+    /// once for as long as the throttle holds.
+    #[must_use]
+    pub fn drive(&self, volts: f64) -> f64 {
+        self.amps_per_volt * volts
+    }
+}
+
 /// The electrical and torque state of one motor.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DcMotor {
@@ -190,6 +239,17 @@ impl DcMotor {
         let w_m = p.gear_ratio * wheel_speed;
         let steady = (volts - p.ke_v_s_per_rad * w_m) / p.resistance_ohm;
         self.current_a = steady + (self.current_a - steady) * decay;
+    }
+
+    /// One step of [`MotorStep`] `c` with the wheel's ground speed at
+    /// `ground_speed` m/s and `drive` from [`MotorStep::drive`]: advances
+    /// the current and returns the force the wheel puts on the ground
+    /// (current and viscous friction, no Coulomb part), newtons.
+    #[inline(always)]
+    pub fn step_force(&mut self, c: &MotorStep, drive: f64, ground_speed: f64) -> f64 {
+        let i = (drive + c.keep * self.current_a) - c.back_amps * ground_speed;
+        self.current_a = i;
+        c.force_per_amp * i - c.drag * ground_speed
     }
 
     /// Torque at the wheel from the current and viscous friction, without
@@ -258,6 +318,32 @@ mod tests {
         m.step_current(&TT, 7.4, 0.0, decay);
         assert!(m.current() <= 7.4 / 5.0 + 1e-9);
         assert!(m.current() > 1.47);
+    }
+
+    #[test]
+    fn folded_step_agrees_with_the_model_to_rounding() {
+        let r = 0.033;
+        for decay in [0.0, 0.286_504_796_860_190_1, 0.9] {
+            let c = MotorStep::new(&TT, r, decay);
+            for volts in [-7.4, -1.0, 0.0, 3.7, 7.4] {
+                for speed in [-0.8, -0.01, 0.0, 0.2, 0.9] {
+                    for i0 in [-1.5, 0.0, 0.3, 1.4] {
+                        let mut slow = DcMotor { current_a: i0 };
+                        let wheel = speed / r;
+                        slow.step_current(&TT, volts, wheel, decay);
+                        let force = slow.wheel_torque(&TT, wheel) / r;
+                        let mut fast = DcMotor { current_a: i0 };
+                        let f = fast.step_force(&c, c.drive(volts), speed);
+                        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
+                        assert!(
+                            close(fast.current(), slow.current()),
+                            "{volts} {speed} {i0}"
+                        );
+                        assert!(close(f, force), "{volts} {speed} {i0}: {f} {force}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

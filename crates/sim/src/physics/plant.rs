@@ -28,7 +28,7 @@ use core::time::Duration;
 
 use roverhat_protocol::command::{CsaGain, Motor};
 
-use crate::physics::motor::{bridge_voltage, DcMotor, MotorParams};
+use crate::physics::motor::{bridge_voltage, DcMotor, MotorParams, MotorStep};
 use crate::physics::sensors::{CurrentSense, Imu, ImuParams, ImuRaw, ImuTruth, Tof, TofParams};
 use crate::physics::trig::SinCosMemo;
 use crate::physics::vehicle::{wrap_angle, Arena, Pose, VehicleParams, GRAVITY};
@@ -229,7 +229,15 @@ impl Default for PlantConfig {
 #[derive(Debug, Clone, Copy)]
 struct Derived {
     h: f64,
-    decay: f64,
+    /// The motors' step with its constants folded in.
+    motor: MotorStep,
+    /// Change of forward speed a step per newton of drive force.
+    dv_per_n: f64,
+    /// The same for four times the force (the four motors of a rover
+    /// driving straight): a power of two, so exact.
+    dv4_per_n: f64,
+    /// Change of yaw rate a step per newton of difference between sides.
+    dw_per_n: f64,
     inv_mass: f64,
     inv_yaw: f64,
     half_track: f64,
@@ -253,6 +261,8 @@ pub struct Plant {
     accel: f64,
     contact: bool,
     throttles: [i8; 4],
+    /// [`MotorStep::drive`] of each motor's bridge voltage at `throttles`.
+    drive: [f64; 4],
     motors: [DcMotor; 4],
     imu: Imu,
     tof: Tof,
@@ -273,9 +283,14 @@ impl Plant {
         let inv_mass = 1.0 / v.linear_mass(m);
         let inv_yaw = 1.0 / v.yaw_mass(m);
         let half_track = v.track_m / 2.0;
+        let decay = (-h * m.resistance_ohm / m.inductance_h).exp();
+        let dv_per_n = h * inv_mass;
         let d = Derived {
             h,
-            decay: (-h * m.resistance_ohm / m.inductance_h).exp(),
+            motor: MotorStep::new(m, v.wheel_radius_m, decay),
+            dv_per_n,
+            dv4_per_n: 4.0 * dv_per_n,
+            dw_per_n: h * half_track * inv_yaw,
             inv_mass,
             inv_yaw,
             half_track,
@@ -299,6 +314,7 @@ impl Plant {
             accel: 0.0,
             contact: false,
             throttles: [0; 4],
+            drive: [0.0; 4],
             motors: [DcMotor::new(); 4],
             trig: SinCosMemo::new(),
         })
@@ -332,7 +348,7 @@ impl Plant {
     }
 
     fn run(&mut self, us: u64, throttles: [i8; 4]) {
-        self.throttles = throttles.map(|t| t.clamp(-100, 100));
+        self.set_throttles(throttles);
         let step = u64::from(self.cfg.step_us);
         let total = self.carry_us.saturating_add(us);
         let n = total / step;
@@ -365,6 +381,15 @@ impl Plant {
         }
     }
 
+    /// Holds `throttles` (clamped to -100..=100) and what they drive.
+    fn set_throttles(&mut self, throttles: [i8; 4]) {
+        self.throttles = throttles.map(|t| t.clamp(-100, 100));
+        let (motor, battery) = (self.d.motor, self.cfg.battery_v);
+        self.drive = self
+            .throttles
+            .map(|t| motor.drive(bridge_voltage(t, battery)));
+    }
+
     /// Up to `max` steps of a rover driving straight (yaw rate `+0.0`,
     /// speed finite and not zero) on four motors with the same throttle and
     /// current, sliding, and not reaching a wall: [`Plant::integrate`]'s
@@ -387,12 +412,12 @@ impl Plant {
             return 0;
         }
         let d = self.d;
-        let p = self.cfg.motor;
-        let r = self.cfg.vehicle.wheel_radius_m;
-        let volts = bridge_voltage(t0, self.cfg.battery_v);
+        let drive = self.drive[0];
         let mut motor = self.motors[0];
         let mut pose = self.pose;
-        let mut accel = self.accel;
+        // The speed before the last step taken: the acceleration is that
+        // step's, worked out once at the end.
+        let mut before = v0;
         // `coulomb_straight`'s `(p + p) * inv_mass`, `p` being
         // `-v.signum() * side_impulse`, for a `v` above and below zero.
         let slowing = |sign: f64| {
@@ -406,21 +431,19 @@ impl Plant {
         while taken < max {
             // Both sides at `v0 - w0 * half_track`, which is `v0` itself
             // (`w0` is +0.0, `half_track` finite, `v0` not zero).
-            let wheel = v0 / r;
             let mut m = motor;
-            m.step_current(&p, volts, wheel, d.decay);
-            let t = m.wheel_torque(&p, wheel) / r;
-            // `integrate` sums `0.0 + t + t`; `t + t` differs from it only
-            // in the sign of a zero, which `v0 + ... * (fl + fr) * ...` (for
-            // a `v0` not zero) and `fr - fl` do not see: the same `v`, `w`.
-            let f = t + t;
-            let (fl, fr) = (f, f);
-            let v = v0 + d.h * (fl + fr) * d.inv_mass;
-            let w = w0 + d.h * (fr - fl) * d.half_track * d.inv_yaw;
+            let t = m.step_force(&d.motor, drive, v0);
+            // `integrate` sums `0.0 + t + t` a side and `dv_per_n * (fl +
+            // fr)`: `fl + fr` is `4 t` exactly, bar the sign of a zero,
+            // which `v0 + ...` (for a `v0` not zero) does not see, and
+            // `dv_per_n * 4 t` is `dv4_per_n * t` exactly (a power of two).
+            let v = v0 + d.dv4_per_n * t;
+            // The yaw rate `w0 + dw_per_n * (fr - fl)` is `+0.0` for a
+            // finite `t`; for any other, `v` is not finite either.
             // `coulomb`'s first pass, `coulomb_straight`, with the change
             // of speed of each sign taken once: a yaw rate of +0.0 and a
             // speed of the sign of `v`, finite and smaller.
-            if w.to_bits() != 0 || !v.is_finite() || v == 0.0 {
+            if !v.is_finite() || v == 0.0 {
                 break;
             }
             let v1 = v + if v > 0.0 { slow_forward } else { slow_backward };
@@ -442,7 +465,7 @@ impl Plant {
             }
             motor = m;
             pose = next;
-            accel = (v1 - v0) / d.h;
+            before = v0;
             v0 = v1;
             taken += 1;
         }
@@ -450,7 +473,7 @@ impl Plant {
             self.motors = [motor; 4];
             self.pose = pose;
             self.contact = false;
-            self.accel = accel;
+            self.accel = (v0 - before) / d.h;
             self.speed = v0;
             self.yaw_rate = 0.0;
         }
@@ -486,9 +509,6 @@ impl Plant {
     /// One fixed step: motor currents, body dynamics, friction, walls.
     fn integrate(&mut self) {
         let d = self.d;
-        let p = self.cfg.motor;
-        let r = self.cfg.vehicle.wheel_radius_m;
-        let battery = self.cfg.battery_v;
         let v0 = self.speed;
         let w0 = self.yaw_rate;
         let side_speed = [v0 - w0 * d.half_track, v0 + w0 * d.half_track];
@@ -497,36 +517,25 @@ impl Plant {
         let [fl, fr] = if self.uniform_drive(side_speed) {
             // Four motors with the same inputs (throttle, wheel speed,
             // current): one computation stands for all four, bit for bit.
-            let wheel = side_speed[0] / r;
             let mut motor = self.motors[0];
-            motor.step_current(
-                &p,
-                bridge_voltage(self.throttles[0], battery),
-                wheel,
-                d.decay,
-            );
-            let t = motor.wheel_torque(&p, wheel) / r;
+            let t = motor.step_force(&d.motor, self.drive[0], side_speed[0]);
             self.motors = [motor; 4];
             // The sum the loop below makes: left, then right, in motor order.
             let f = 0.0 + t + t;
             [f, f]
         } else {
             let mut force = [0.0_f64; 2];
-            for ((motor, &throttle), side) in
-                self.motors.iter_mut().zip(&self.throttles).zip(MOTOR_SIDE)
-            {
+            for ((motor, &drive), side) in self.motors.iter_mut().zip(&self.drive).zip(MOTOR_SIDE) {
                 let (s, f) = match side {
                     Side::Left => (side_speed[0], &mut force[0]),
                     Side::Right => (side_speed[1], &mut force[1]),
                 };
-                let wheel = s / r;
-                motor.step_current(&p, bridge_voltage(throttle, battery), wheel, d.decay);
-                *f += motor.wheel_torque(&p, wheel) / r;
+                *f += motor.step_force(&d.motor, drive, s);
             }
             force
         };
-        let v = v0 + d.h * (fl + fr) * d.inv_mass;
-        let w = w0 + d.h * (fr - fl) * d.half_track * d.inv_yaw;
+        let v = v0 + d.dv_per_n * (fl + fr);
+        let w = w0 + d.dw_per_n * (fr - fl);
 
         let (mut v, mut w) = coulomb(&d, v, w);
 
@@ -1101,7 +1110,7 @@ mod tests {
     /// [`Plant::run`] without [`Plant::straight_steps`]: every step by
     /// [`Plant::integrate`].
     fn run_general(p: &mut Plant, us: u64, throttles: [i8; 4]) {
-        p.throttles = throttles.map(|t| t.clamp(-100, 100));
+        p.set_throttles(throttles);
         let step = u64::from(p.cfg.step_us);
         let total = p.carry_us.saturating_add(us);
         let n = total / step;
