@@ -163,6 +163,8 @@ impl Rover {
             acc: Box::new(ResponseAccumulator::new()),
             seen: accumulator::Stats::default(),
             buf: vec![0; 512],
+            unanswered: 0,
+            quiet: false,
         }));
         rover.rto = rto;
         rover

@@ -18,6 +18,17 @@ pub(crate) struct StreamLink {
     pub(crate) acc: Box<ResponseAccumulator>,
     pub(crate) seen: accumulator::Stats,
     pub(crate) buf: Vec<u8>,
+    /// Frames written whose answer has not been read (nor thrown away as
+    /// stale input): more than zero after an attempt timed out, until its
+    /// late answer is seen.
+    pub(crate) unanswered: u32,
+    /// The line is quiet: the last attempt's answer was the last byte read,
+    /// nothing before it was dropped, and every frame written has had its
+    /// answer. The board answers each command once, so the next attempt
+    /// then does not ask the link for stale input (a system call on a
+    /// serial port); after anything else (a timeout, whose answer may
+    /// still come, stray bytes, an error) it does.
+    pub(crate) quiet: bool,
 }
 
 impl StreamLink {
@@ -39,9 +50,20 @@ impl StreamLink {
         let io = |e| Error::from_io(&name, e);
         stats.stale_bytes += self.acc.pending() as u64;
         self.acc.clear();
-        stats.stale_bytes += self.transport.discard_input().map_err(io)? as u64;
+        if !std::mem::take(&mut self.quiet) {
+            let n = self.transport.discard_input().map_err(io)?;
+            stats.stale_bytes += n as u64;
+            // Whole answers among what was thrown away.
+            let answers = n / roverhat_protocol::frame::RESPONSE_FRAME_LEN;
+            self.unanswered = self
+                .unanswered
+                .saturating_sub(u32::try_from(answers).unwrap_or(u32::MAX));
+        }
+        let mut clean = true;
+        let before = self.acc.stats();
         let frame = CommandFrame::new(id, *mailbox).to_bytes();
         self.transport.write_all(&frame).map_err(io)?;
+        self.unanswered = self.unanswered.saturating_add(1);
         tracing::trace!(bytes = %Hex(&frame), "wrote");
         self.transport
             .expect_reply(roverhat_protocol::frame::RESPONSE_FRAME_LEN);
@@ -57,11 +79,21 @@ impl StreamLink {
             while !rest.is_empty() {
                 match self.acc.feed(rest) {
                     Feed::Consumed => rest = &[],
-                    Feed::Dropped { rest: r, .. } => rest = r,
+                    Feed::Dropped { rest: r, .. } => {
+                        clean = false;
+                        rest = r;
+                    }
                     Feed::Frame { frame, rest: r } => {
+                        self.unanswered = self.unanswered.saturating_sub(1);
                         if frame.command_id == id {
                             // Whatever follows the answer is not ours.
                             stats.stale_bytes += r.len() as u64;
+                            let now = self.acc.stats();
+                            self.quiet = clean
+                                && self.unanswered == 0
+                                && r.is_empty()
+                                && now.skipped == before.skipped
+                                && now.crc_errors == before.crc_errors;
                             self.sync_stats(stats);
                             return Ok(Some(Answer {
                                 code: frame.code,
@@ -70,6 +102,7 @@ impl StreamLink {
                             }));
                         }
                         stats.stale_responses += 1;
+                        clean = false;
                         rest = r;
                     }
                 }

@@ -27,6 +27,14 @@ use std::time::{Duration, Instant};
 
 use serialport::{ClearBuffer, DataBits, FlowControl, Parity, SerialPort, StopBits};
 
+/// The open port. On Unix it is the `termios` port itself, whose
+/// descriptor the transport also writes and reads without waiting first
+/// (see `write_all` below); elsewhere any port.
+#[cfg(unix)]
+type Port = serialport::TTYPort;
+#[cfg(not(unix))]
+type Port = Box<dyn SerialPort>;
+
 use super::Transport;
 use crate::Error;
 
@@ -76,14 +84,25 @@ impl SerialBuilder {
             }
             super::busy::Probe::Free => {}
         }
-        let port = serialport::new(&self.path, self.baud)
+        let builder = serialport::new(&self.path, self.baud)
             .data_bits(DataBits::Eight)
             .parity(Parity::None)
             .stop_bits(StopBits::One)
             .flow_control(FlowControl::None)
-            .timeout(self.poll_interval)
-            .open()
-            .map_err(|e| open_error(&self.path, e))?;
+            .timeout(self.poll_interval);
+        #[cfg(unix)]
+        let port = {
+            let port = builder
+                .open_native()
+                .map_err(|e| open_error(&self.path, e))?;
+            direct::non_blocking(&port).map_err(|source| Error::Io {
+                link: self.path.clone(),
+                source,
+            })?;
+            port
+        };
+        #[cfg(not(unix))]
+        let port = builder.open().map_err(|e| open_error(&self.path, e))?;
         Ok(SerialTransport {
             port,
             name: format!("serial {} @{}", self.path, self.baud),
@@ -139,7 +158,7 @@ fn open_error(path: &str, e: serialport::Error) -> Error {
 /// for as before, up to the same deadline. Writing does not wait for the
 /// bytes to leave (`tcdrain`): the reply cannot come before they have.
 pub struct SerialTransport {
-    port: Box<dyn SerialPort>,
+    port: Port,
     name: String,
     poll_interval: Duration,
     /// The wire time of one byte (8N1: 10 bits).
@@ -213,9 +232,12 @@ fn to_io(e: serialport::Error) -> io::Error {
 impl SerialTransport {
     /// Reads the rest of an announced reply: the first bytes as they come,
     /// then a sleep over the wire time of the rest, then what is there.
+    /// Each read takes all that has come, up to `buf`'s length: bytes past
+    /// the reply (there should be none) reach the client with it, which
+    /// then knows the line is not quiet.
     fn read_reply(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
         let want = self.expected.min(buf.len());
-        let mut got = self.read_some(buf.get_mut(..want).unwrap_or_default(), deadline)?;
+        let mut got = self.read_some(buf, deadline)?;
         while got > 0 && got < want {
             let missing = u32::try_from(want - got).unwrap_or(u32::MAX);
             // Wake a byte and a half before the last byte is due.
@@ -230,7 +252,13 @@ impl SerialTransport {
             if wake > now && nap > self.byte_time {
                 std::thread::sleep(wake - now);
             }
-            let n = self.read_some(buf.get_mut(got..want).unwrap_or_default(), deadline)?;
+            let rest = buf.get_mut(got..).unwrap_or_default();
+            // After the nap the rest has mostly come: read it at once, and
+            // wait only for what has not.
+            let n = match self.read_now(rest)? {
+                0 => self.read_some(rest, deadline)?,
+                n => n,
+            };
             if n == 0 {
                 break;
             }
@@ -280,11 +308,59 @@ impl SerialTransport {
     }
 }
 
+impl SerialTransport {
+    /// Reads what has arrived without waiting: `Ok(0)` when nothing has.
+    #[cfg(unix)]
+    fn read_now(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        match direct::read(&self.port, buf) {
+            Err(e) if is_retry(&e) => Ok(0),
+            r => r,
+        }
+    }
+
+    #[cfg(not(unix))]
+    #[allow(clippy::unused_self, clippy::unnecessary_wraps)]
+    fn read_now(&mut self, _buf: &mut [u8]) -> io::Result<usize> {
+        Ok(0)
+    }
+}
+
+/// An error that means "not now": nothing to read, no room to write, or a
+/// signal in between.
+#[cfg(unix)]
+fn is_retry(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted
+    )
+}
+
 impl Transport for SerialTransport {
+    // No `flush` in either: it is `tcdrain`, which waits until the UART has
+    // sent the bytes (2.3 ms for a command at 115200 baud) and adds a
+    // system call and a wake-up to every command.
+
+    /// On Unix the frame goes to the descriptor at once (it is
+    /// non-blocking): one system call, where the port's own `write` waits
+    /// for room with `poll` first every time. Only when the output buffer is
+    /// full does it wait, through the port, for at most its timeout.
+    #[cfg(unix)]
     fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
-        // No `flush`: it is `tcdrain`, which waits until the UART has sent
-        // the bytes (2.3 ms for a command at 115200 baud) and adds a
-        // system call and a wake-up to every command.
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            let n = match direct::write(&self.port, rest) {
+                Ok(n) => n,
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => self.port.write(rest)?,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => 0,
+                Err(e) => return Err(e),
+            };
+            rest = rest.get(n..).unwrap_or_default();
+        }
+        Ok(())
+    }
+
+    #[cfg(not(unix))]
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
         self.port.write_all(bytes)
     }
 
@@ -311,6 +387,35 @@ impl Transport for SerialTransport {
 
     fn describe(&self) -> String {
         self.name.clone()
+    }
+}
+
+/// Reads and writes on the port's own descriptor, without the `poll` that
+/// the port's `Read` and `Write` make before each call. The descriptor
+/// belongs to the `TTYPort` that each function borrows, so it is open for
+/// the whole call. nix 0.26 (the version `serialport` itself builds on)
+/// takes the raw descriptor.
+#[cfg(unix)]
+mod direct {
+    use std::io;
+    use std::os::unix::io::AsRawFd;
+
+    use nix::fcntl::{fcntl, FcntlArg, OFlag};
+    use serialport::TTYPort;
+
+    /// Puts the port in non-blocking mode, so that a write with no room
+    /// and a read with nothing to read return at once.
+    pub(super) fn non_blocking(port: &TTYPort) -> io::Result<()> {
+        fcntl(port.as_raw_fd(), FcntlArg::F_SETFL(OFlag::O_NONBLOCK))?;
+        Ok(())
+    }
+
+    pub(super) fn write(port: &TTYPort, bytes: &[u8]) -> io::Result<usize> {
+        Ok(nix::unistd::write(port.as_raw_fd(), bytes)?)
+    }
+
+    pub(super) fn read(port: &TTYPort, buf: &mut [u8]) -> io::Result<usize> {
+        Ok(nix::unistd::read(port.as_raw_fd(), buf)?)
     }
 }
 

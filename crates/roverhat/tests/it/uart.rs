@@ -284,6 +284,64 @@ fn late_answer_to_a_timed_out_attempt_is_used_or_discarded() {
     assert_eq!(device.motors(), [9; 4]);
 }
 
+/// The fake's transport, counting the client's checks for stale input.
+struct CountingDiscards {
+    inner: roverhat::testing::FakeTransport,
+    discards: std::sync::Arc<std::sync::atomic::AtomicU32>,
+}
+
+impl roverhat::transport::Transport for CountingDiscards {
+    fn write_all(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.inner.write_all(bytes)
+    }
+
+    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> std::io::Result<usize> {
+        self.inner.read(buf, deadline)
+    }
+
+    fn discard_input(&mut self) -> std::io::Result<usize> {
+        self.discards
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.inner.discard_input()
+    }
+
+    fn describe(&self) -> String {
+        self.inner.describe()
+    }
+}
+
+#[test]
+fn a_quiet_line_is_checked_for_stale_input_only_after_a_timeout() {
+    use std::sync::atomic::Ordering::Relaxed;
+    let device = FakeDevice::with_timing(common::short_timing());
+    let discards = std::sync::Arc::default();
+    let transport = CountingDiscards {
+        inner: device.transport(),
+        discards: std::sync::Arc::clone(&discards),
+    };
+    let mut rover = Rover::new(transport).with_config(common::short_config());
+    // The first command checks; answered cleanly, the next ones need not.
+    for _ in 0..3 {
+        rover.nop().unwrap();
+    }
+    assert_eq!(discards.load(Relaxed), 1);
+    // A timed-out attempt leaves an answer due: every attempt checks until
+    // it has come and gone.
+    device.delay_responses(Duration::from_millis(45));
+    assert_eq!(rover.nop().unwrap().attempts, 2);
+    device.delay_responses(Duration::ZERO);
+    assert_eq!(discards.load(Relaxed), 2);
+    std::thread::sleep(Duration::from_millis(60));
+    rover.set_all([t(9); 4]).unwrap();
+    assert_eq!(discards.load(Relaxed), 3);
+    assert!(rover.stats().stale_bytes >= 39, "{:?}", rover.stats());
+    assert_eq!(device.motors(), [9; 4]);
+    // Quiet again.
+    rover.nop().unwrap();
+    rover.nop().unwrap();
+    assert_eq!(discards.load(Relaxed), 3);
+}
+
 #[test]
 fn busy_during_a_reset_window_then_success_after_it() {
     let (device, mut rover) = uart();
