@@ -24,16 +24,19 @@ fn run(virtual_s: u64) -> Result<(f64, u64, u64), TwinError> {
     let start = Instant::now();
     let steps = virtual_s * 100;
     let mut ok = 0u64;
+    let nop = CommandFrame::from(Command::Nop).to_bytes();
+    let mut out = Vec::new();
     for k in 1..=steps {
         let t_us = k * 10_000;
-        let cmd = if k % 10 == 0 {
+        if k % 10 == 0 {
             let p = i64::try_from((k / 10) % 201).unwrap_or(0) - 100;
-            Command::SetAll([Throttle::saturating(p); 4])
+            let cmd = Command::SetAll([Throttle::saturating(p); 4]);
+            twin.uart_input(t_us, &CommandFrame::from(cmd).to_bytes());
         } else {
-            Command::Nop
-        };
-        twin.uart_input(t_us, &CommandFrame::from(cmd).to_bytes());
-        let out = twin.take_uart_output();
+            twin.uart_input(t_us, &nop);
+        }
+        out.clear();
+        twin.drain_uart_output(&mut out);
         if ResponseFrame::parse(&out).is_ok_and(|r| r.code == ResponseCode::Success) {
             ok += 1;
         }

@@ -625,6 +625,14 @@ impl Twin {
         std::mem::take(&mut self.uart_out)
     }
 
+    /// Moves the bytes the device sent on the UART so far to the end of
+    /// `out`. Unlike [`Twin::take_uart_output`] both buffers keep their
+    /// room, so a host that calls it every command allocates nothing once
+    /// they have grown.
+    pub fn drain_uart_output(&mut self, out: &mut Vec<u8>) {
+        out.append(&mut self.uart_out);
+    }
+
     /// Bytes waiting in the UART output.
     #[must_use]
     pub fn uart_output_len(&self) -> usize {
