@@ -85,10 +85,14 @@ pub fn render(r: &Report) -> String {
 
     match measured(r.sim_speed.as_ref()) {
         Some(sp) => t.row([
-            format!(
-                "twin speed, `twin_speed {}` (median of {} runs)",
-                sp.virtual_s, sp.runs
-            ),
+            if sp.runs > 1 {
+                format!(
+                    "twin speed, `twin_speed {}` (median of {} runs)",
+                    sp.virtual_s, sp.runs
+                )
+            } else {
+                format!("twin speed, `twin_speed {}`", sp.virtual_s)
+            },
             format!("{}x", f(sp.factor, 0)),
             format!(">= {}x", f(SPEED_GOAL, 0)),
             verdict(sp.factor >= SPEED_GOAL).to_string(),

@@ -27,7 +27,7 @@ pub(crate) struct StreamLink {
     /// answer. The board answers each command once, so the next attempt
     /// then does not ask the link for stale input (a system call on a
     /// serial port); after anything else (a timeout, whose answer may
-    /// still come, stray bytes, an error) it does.
+    /// still come, stray bytes, an error) it does (P7).
     pub(crate) quiet: bool,
 }
 
