@@ -192,35 +192,6 @@ fn preamble_in(window: u32, word: u32) -> Option<usize> {
     }
 }
 
-/// The XOR of `bytes`, and whether `needle` is among them, eight bytes at
-/// a time.
-#[inline(always)]
-fn xor_and_find(bytes: &[u8], needle: u8) -> (u8, bool) {
-    const ONES: u64 = 0x0101_0101_0101_0101;
-    const HIGHS: u64 = 0x8080_8080_8080_8080;
-    let words = bytes.chunks_exact(8);
-    let rest = words.remainder();
-    let (mut xor, mut zero_bytes) = (0u64, 0u64);
-    for word in words {
-        let w = u64::from_le_bytes(<[u8; 8]>::try_from(word).unwrap_or([0; 8]));
-        xor ^= w;
-        // A byte of `t` is zero where `w` holds the needle; this sets its
-        // high bit (and sets none when no byte is zero).
-        let t = w ^ (ONES * u64::from(needle));
-        zero_bytes |= t.wrapping_sub(ONES) & !t & HIGHS;
-    }
-    let folded = xor ^ (xor >> 32);
-    let folded = folded ^ (folded >> 16);
-    let folded = folded ^ (folded >> 8);
-    let mut x = folded as u8;
-    let mut found = zero_bytes != 0;
-    for &b in rest {
-        x ^= b;
-        found |= b == needle;
-    }
-    (x, found)
-}
-
 impl<const N: usize> Accumulator<N> {
     /// Stores four bytes at buffer position `base`, with the prefix XORs
     /// through each of them (the running XOR before them being `run`);
@@ -389,12 +360,17 @@ impl<const N: usize> Accumulator<N> {
         frame: impl FnOnce(&[u8; N]) -> F,
     ) -> Feed<'a, F> {
         // The case that repeats on hostile input (a candidate every few
-        // bytes): inside a candidate, with the rest of it in `input`.
-        if self.len >= PREAMBLE.len() {
+        // bytes): inside a candidate, with the rest of it in `input`. A
+        // candidate that needs one word more (a rejected one's successor
+        // on back-to-back preambles) is looked for first, by its length
+        // alone (for `N < 8` that length is a partial preamble's).
+        let word_short = N - 4 >= PREAMBLE.len() && self.len == N - 4;
+        if word_short {
+            if let Some((word, rest)) = input.split_first_chunk::<4>() {
+                return self.last_word(*word, rest, frame);
+            }
+        } else if self.len >= PREAMBLE.len() {
             if let Some((chunk, rest)) = input.split_at_checked(N - self.len) {
-                if let Ok(word) = <[u8; 4]>::try_from(chunk) {
-                    return self.last_word(word, rest, frame);
-                }
                 self.extend(chunk);
                 self.stats.bytes += chunk.len() as u64;
                 return self.complete(rest, frame);
@@ -603,41 +579,122 @@ impl<const N: usize> Accumulator<N> {
     }
 
     /// [`Accumulator::extend`] for a chunk of more than 8 bytes (a frame's
-    /// body in one piece): copied and XORed a slice at a time, and
-    /// searched for preambles byte by byte only if it holds a preamble's
-    /// last byte.
+    /// body in one piece): copied, XORed and searched for a preamble's
+    /// last byte eight bytes at a time (the last eight overlapping the
+    /// word before when the length is not a multiple of 8), and searched
+    /// for whole preambles (see [`Accumulator::note_preambles`]) only if
+    /// it holds such a byte.
     #[inline(never)]
     fn extend_long(&mut self, chunk: &[u8]) {
+        const ONES: u64 = 0x0101_0101_0101_0101;
+        const HIGHS: u64 = 0x8080_8080_8080_8080;
         let base = self.off + self.len;
-        if let Some(dst) = self
+        let Some(dst) = self
             .buf
             .as_flattened_mut()
             .get_mut(base..base + chunk.len())
-        {
-            dst.copy_from_slice(chunk);
+        else {
+            return; // unreachable: `off <= N` and `len + chunk.len() <= N`
+        };
+        let needle = ONES * u64::from(PREAMBLE[3]);
+        let (mut xor, mut found) = (0u64, 0u64);
+        // A byte of `t` is zero where `w` holds the needle; this sets a
+        // high bit then (and sets none when no byte is zero).
+        let mut take = |w: u64| {
+            xor ^= w;
+            let t = w ^ needle;
+            found |= t.wrapping_sub(ONES) & !t & HIGHS;
+        };
+        for (w, d) in chunk.chunks_exact(8).zip(dst.chunks_exact_mut(8)) {
+            d.copy_from_slice(w);
+            take(u64::from_le_bytes(<[u8; 8]>::try_from(w).unwrap_or([0; 8])));
         }
-        let (xor, holds_last) = xor_and_find(chunk, PREAMBLE[3]);
-        if holds_last {
-            let xor_at = self.xor_at.as_flattened_mut();
-            let (mut run, mut window) = (self.run, self.window);
-            for (k, &b) in chunk.iter().enumerate() {
-                run ^= b;
-                window = window >> 8 | u32::from(b) << 24;
-                if window == PREAMBLE_LE {
-                    let j = self.len + k + 1 - PREAMBLE.len();
-                    self.starts |= 1u64.wrapping_shl(j as u32);
-                    if let Some(slot) = xor_at.get_mut(base + k) {
-                        *slot = run;
+        let new = chunk.len() % 8;
+        if new != 0 {
+            // The last eight bytes, of which the last `new` are not taken
+            // yet: the others are shifted out (zeros, not the needle).
+            let at = chunk.len() - 8;
+            let last = chunk.get(at..).and_then(|l| <[u8; 8]>::try_from(l).ok());
+            let last = last.unwrap_or([0; 8]);
+            if let Some(d) = dst.get_mut(at..) {
+                d.copy_from_slice(&last);
+            }
+            take(u64::from_le_bytes(last) >> (8 * (8 - new)));
+        }
+        let xor = xor ^ (xor >> 32);
+        let xor = xor ^ (xor >> 16);
+        let xor = xor ^ (xor >> 8);
+        if found != 0 {
+            self.note_preambles(base, chunk);
+        }
+        let last = chunk.get(chunk.len() - 4..).unwrap_or(&[0; 4]);
+        self.window = u32::from_le_bytes(<[u8; 4]>::try_from(last).unwrap_or([0; 4]));
+        self.run ^= xor as u8;
+        self.len += chunk.len();
+    }
+
+    /// Notes every preamble that ends among `chunk`, the candidate's bytes
+    /// from buffer position `base` on (`window` still its last four bytes
+    /// before them, so a preamble may begin before `chunk`).
+    ///
+    /// Only a preamble's last byte, `DE`, can end one: they are found eight
+    /// bytes at a time, and the four bytes ending at each are compared as
+    /// a word taken from the eight (and the four before them). No byte
+    /// waits for the one before it, as it would through a window shifted
+    /// a byte at a time, and nothing is read back from the buffer just
+    /// written. The prefix XOR at a preamble's end comes from the XORs of
+    /// the word's first bytes, taken in the word. Kept out of line: most
+    /// frames' bodies hold no `DE`, and their path stays short without it.
+    #[inline(never)]
+    fn note_preambles(&mut self, base: usize, chunk: &[u8]) {
+        const ONES: u64 = 0x0101_0101_0101_0101;
+        const LOWS: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+        let xor_at = self.xor_at.as_flattened_mut();
+        let (mut run, mut starts, mut before) = (self.run, self.starts, self.window);
+        // Candidate byte and buffer position of the word's first byte.
+        let (mut at, mut pos) = (self.len, base);
+        let mut scan = |w: u64| {
+            // High bit of each byte of `w` that is `DE` (exactly: no
+            // borrow runs from one byte into the next).
+            let t = w ^ (ONES * u64::from(PREAMBLE[3]));
+            let mut ends = !(((t & LOWS) + LOWS) | t | LOWS);
+            // Byte `i` of `p`: the XOR of the word's bytes through `i`.
+            let mut p = w ^ (w << 8);
+            p ^= p << 16;
+            p ^= p << 32;
+            while ends != 0 {
+                let i = ends.trailing_zeros() / 8;
+                ends &= ends - 1;
+                // The four bytes through byte `i` of `w`.
+                let four = if i >= 3 {
+                    (w >> (8 * (i - 3))) as u32
+                } else {
+                    ((u64::from(before) | w << 32) >> (8 * (i + 1))) as u32
+                };
+                if four == PREAMBLE_LE {
+                    let i = i as usize;
+                    starts |= 1u64.wrapping_shl((at + i - 3) as u32);
+                    if let Some(slot) = xor_at.get_mut(pos + i) {
+                        *slot = run ^ (p >> (8 * i)) as u8;
                     }
                 }
             }
-            self.window = window;
-        } else {
-            let last = chunk.get(chunk.len() - 4..).unwrap_or(&[0; 4]);
-            self.window = u32::from_le_bytes(<[u8; 4]>::try_from(last).unwrap_or([0; 4]));
+            run ^= (p >> 56) as u8;
+            before = (w >> 32) as u32;
+            at += 8;
+            pos += 8;
+        };
+        let mut rest = chunk;
+        while let Some((word, tail)) = rest.split_first_chunk::<8>() {
+            scan(u64::from_le_bytes(*word));
+            rest = tail;
         }
-        self.run ^= xor;
-        self.len += chunk.len();
+        if !rest.is_empty() {
+            // The last bytes padded with 0, which is not `DE` and leaves
+            // the XORs as they are.
+            scan(rest.iter().rev().fold(0, |w, &b| w << 8 | u64::from(b)));
+        }
+        self.starts = starts;
     }
 
     /// How many of the candidate's last bytes are a preamble's first bytes
@@ -867,26 +924,6 @@ mod tests {
 
     fn cmd(c: Command) -> [u8; 27] {
         CommandFrame::from(c).to_bytes()
-    }
-
-    #[test]
-    fn xor_and_find_agrees_with_bytewise() {
-        let mut x = 0x1234_5678_9abc_def0_u64;
-        for len in 0..70 {
-            for _ in 0..50 {
-                let bytes: Vec<u8> = (0..len)
-                    .map(|_| {
-                        x ^= x << 13;
-                        x ^= x >> 7;
-                        x ^= x << 17;
-                        // Often the needle and its neighbours.
-                        [0xDE, 0xDD, 0xDF, 0x00, x as u8][(x >> 20) as usize % 5]
-                    })
-                    .collect();
-                let want = (crate::crc::xor8(&bytes), bytes.contains(&0xDE));
-                assert_eq!(xor_and_find(&bytes, 0xDE), want, "{bytes:02x?}");
-            }
-        }
     }
 
     #[test]
