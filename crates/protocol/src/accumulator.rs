@@ -161,6 +161,10 @@ pub struct Accumulator<const N: usize> {
     /// Bytes of partial frames forgotten (by [`Accumulator::clear`] or the
     /// timeout): neither skipped nor in a frame.
     forgotten: u64,
+    /// Candidates that their last word completed and that were dropped
+    /// for a bad checksum: each is 4 bytes and a checksum error more than
+    /// `stats` says (one counter where the case repeats every 4 bytes).
+    word_drops: u64,
 }
 
 impl<const N: usize> Default for Accumulator<N> {
@@ -199,10 +203,11 @@ impl<const N: usize> Accumulator<N> {
     #[inline(always)]
     fn store_word(&mut self, base: usize, bytes: [u8; 4], run: u8) -> (u32, u32) {
         let v = u32::from_le_bytes(bytes);
-        // Byte `k` of `p`: the prefix XOR through byte `k`.
-        let mut p = v ^ (v << 8);
+        // Byte `k` of `p`: the prefix XOR through byte `k` (`run` taken in
+        // with the first byte is carried into every one).
+        let mut p = v ^ u32::from(run);
+        p ^= p << 8;
         p ^= p << 16;
-        p ^= 0x0101_0101 * u32::from(run);
         let dst = self.buf.as_flattened_mut().get_mut(base..base + 4);
         let xors = self.xor_at.as_flattened_mut().get_mut(base..base + 4);
         if let (Some(dst), Some(xors)) = (
@@ -251,6 +256,7 @@ impl<const N: usize> Accumulator<N> {
                 skipped: 0,
             },
             forgotten: 0,
+            word_drops: 0,
         }
     }
 
@@ -259,10 +265,16 @@ impl<const N: usize> Accumulator<N> {
     pub fn stats(&self) -> Stats {
         // Every byte fed is held, in a frame, forgotten or skipped: the
         // skipped ones are what the others leave, so no step counts them.
+        let bytes = self
+            .stats
+            .bytes
+            .wrapping_add(self.word_drops.wrapping_mul(4));
         let framed = self.stats.frames.wrapping_mul(N as u64);
-        let skipped = self.stats.bytes.wrapping_sub(framed);
+        let skipped = bytes.wrapping_sub(framed);
         let skipped = skipped.wrapping_sub(self.len as u64);
         Stats {
+            bytes,
+            crc_errors: self.stats.crc_errors.wrapping_add(self.word_drops),
             skipped: skipped.wrapping_sub(self.forgotten),
             ..self.stats
         }
@@ -477,16 +489,16 @@ impl<const N: usize> Accumulator<N> {
         let run = (p >> 24) as u8;
         self.run = run;
         self.window = v;
-        self.stats.bytes += 4;
         let opened = self.xor_at.as_flattened().get(off + PREAMBLE.len() - 1);
         if starts == 0 || opened.copied().unwrap_or(!run) == run {
             // A frame, or a bad checksum with no whole preamble after the
             // candidate's own: the general way.
             self.starts = starts;
             self.len = len + 4;
+            self.stats.bytes += 4;
             return self.complete(rest, frame);
         }
-        self.stats.crc_errors += 1;
+        self.word_drops += 1;
         self.skip_to_preamble(starts);
         Feed::Dropped {
             reason: DropReason::BadCrc,
@@ -530,9 +542,9 @@ impl<const N: usize> Accumulator<N> {
             d.copy_from_slice(&bytes);
             let v = u32::from_le_bytes(bytes);
             // Byte `k` of `p`: the prefix XOR through byte `k`.
-            let mut p = v ^ (v << 8);
+            let mut p = v ^ u32::from(run);
+            p ^= p << 8;
             p ^= p << 16;
-            p ^= 0x0101_0101 * u32::from(run);
             x.copy_from_slice(&p.to_le_bytes());
             run = (p >> 24) as u8;
             if let Some(q) = preamble_in(window, v) {
