@@ -678,11 +678,7 @@ impl<const N: usize> Accumulator<N> {
                 let i = ends.trailing_zeros() / 8;
                 ends &= ends - 1;
                 // The four bytes through byte `i` of `w`.
-                let four = if i >= 3 {
-                    (w >> (8 * (i - 3))) as u32
-                } else {
-                    ((u64::from(before) | w << 32) >> (8 * (i + 1))) as u32
-                };
+                let four = ((u128::from(w) << 32 | u128::from(before)) >> (8 * (i + 1))) as u32;
                 if four == PREAMBLE_LE {
                     let i = i as usize;
                     starts |= 1u64.wrapping_shl((at + i - 3) as u32);
@@ -702,9 +698,11 @@ impl<const N: usize> Accumulator<N> {
             rest = tail;
         }
         if !rest.is_empty() {
-            // The last bytes padded with 0, which is not `DE` and leaves
-            // the XORs as they are.
-            scan(rest.iter().rev().fold(0, |w, &b| w << 8 | u64::from(b)));
+            // The last eight bytes (`chunk` holds more), shifted so that
+            // the ones not scanned yet come first and zeros (not `DE`, and
+            // leaving the XORs as they are) fill the rest.
+            let last = chunk.last_chunk::<8>().copied().unwrap_or([0; 8]);
+            scan(u64::from_le_bytes(last) >> (8 * (8 - rest.len())));
         }
         self.starts = starts;
     }
