@@ -130,20 +130,20 @@ pub struct Stats {
 /// point. When the candidate fails, the next candidate is the lowest noted
 /// offset, or a partial preamble at the end: found with one
 /// `trailing_zeros`, checked with one XOR once its last byte arrives, and
-/// moved to by advancing an offset into a buffer of two frames' room, not
-/// by moving bytes (a frame's length of them is moved back when the offset
+/// moved to by advancing an offset into a buffer of [`ROOM`] frames' room,
+/// not by moving bytes (a frame's length of them is moved back when the offset
 /// would pass a frame's length). Every byte is thus looked at once,
 /// whatever the input; a candidate's bytes that arrive as one word (4
 /// bytes, as on back-to-back preambles) are stored, XORed and searched
 /// for a preamble's end as a word.
 #[derive(Debug, Clone)]
 pub struct Accumulator<const N: usize> {
-    /// Room for two frames: the candidate is `buf[off..off + len]`.
-    buf: [[u8; N]; 2],
+    /// Room for [`ROOM`] frames: the candidate is `buf[off..off + len]`.
+    buf: [[u8; N]; ROOM],
     /// At the buffer position of a preamble's last byte, the prefix XOR
     /// through it (other positions may hold the prefix XOR there, or
     /// anything: only preamble ends are read).
-    xor_at: [[u8; N]; 2],
+    xor_at: [[u8; N]; ROOM],
     off: usize,
     len: usize,
     /// XOR of every byte stored since the accumulator was made.
@@ -172,6 +172,13 @@ impl<const N: usize> Default for Accumulator<N> {
         Self::new()
     }
 }
+
+/// The frames' room in an accumulator's buffer: a rejected candidate's
+/// successor starts further on in it, and only when the end of the room
+/// is reached is a frame's length of bytes moved back to its start. More
+/// room, fewer moves: on back-to-back preambles one every `3 * N / 4`
+/// candidates rather than every `N / 4` with room for two.
+const ROOM: usize = 4;
 
 /// The preamble as a little-endian `u32`: its first byte the lowest.
 const PREAMBLE_LE: u32 = u32::from_le_bytes(PREAMBLE);
@@ -240,8 +247,8 @@ impl<const N: usize> Accumulator<N> {
         #[allow(clippy::let_unit_value)]
         let () = Self::FITS;
         Accumulator {
-            buf: [[0; N]; 2],
-            xor_at: [[0; N]; 2],
+            buf: [[0; N]; ROOM],
+            xor_at: [[0; N]; ROOM],
             off: 0,
             len: 0,
             run: 0,
@@ -444,7 +451,7 @@ impl<const N: usize> Accumulator<N> {
         }
         self.len = len;
         // What is held is always the preamble's first bytes: write all
-        // four (room is there, as `off <= N`); those past `len` are
+        // four (room is there, as `off <= (ROOM - 1) * N`); those past `len` are
         // overwritten before they count.
         if let Some(dst) = self
             .buf
@@ -480,7 +487,11 @@ impl<const N: usize> Accumulator<N> {
         rest: &'a [u8],
         frame: impl FnOnce(&[u8; N]) -> F,
     ) -> Feed<'a, F> {
-        let (off, len, window, mut starts) = (self.off, self.len, self.window, self.starts);
+        // The offset is never past the last frame's room; saying so here
+        // lets the two buffer accesses below go without a bounds check
+        // (and the case that repeats with fewer branches).
+        let off = self.off.min((ROOM - 1) * N);
+        let (len, window, mut starts) = (N - 4, self.window, self.starts);
         let base = off + len;
         let (v, p) = self.store_word(base, bytes, self.run);
         if let Some(q) = preamble_in(window, v) {
@@ -490,7 +501,8 @@ impl<const N: usize> Accumulator<N> {
         self.run = run;
         self.window = v;
         let opened = self.xor_at.as_flattened().get(off + PREAMBLE.len() - 1);
-        if starts == 0 || opened.copied().unwrap_or(!run) == run {
+        // One branch for both: `|`, not `||`.
+        if (starts == 0) | (opened.copied().unwrap_or(!run) == run) {
             // A frame, or a bad checksum with no whole preamble after the
             // candidate's own: the general way.
             self.starts = starts;
@@ -529,7 +541,7 @@ impl<const N: usize> Accumulator<N> {
             self.buf.as_flattened_mut().get_mut(base..end),
             self.xor_at.as_flattened_mut().get_mut(base..end),
         ) else {
-            return; // unreachable: `off <= N` and `len + chunk.len() <= N`
+            return; // unreachable: `off <= (ROOM - 1) * N` and `len + chunk.len() <= N`
         };
         let (mut run, mut window, mut starts) = (self.run, self.window, self.starts);
         // The candidate byte the next one of `chunk` becomes (`at >= 4`).
@@ -606,7 +618,7 @@ impl<const N: usize> Accumulator<N> {
             .as_flattened_mut()
             .get_mut(base..base + chunk.len())
         else {
-            return; // unreachable: `off <= N` and `len + chunk.len() <= N`
+            return; // unreachable: `off <= (ROOM - 1) * N` and `len + chunk.len() <= N`
         };
         let needle = ONES * u64::from(PREAMBLE[3]);
         let (mut xor, mut found) = (0u64, 0u64);
@@ -787,7 +799,7 @@ impl<const N: usize> Accumulator<N> {
     /// Moves the start of the candidate `skip` bytes on.
     #[inline(always)]
     fn advance(&mut self, skip: usize) {
-        if self.off + skip > N {
+        if self.off + skip > (ROOM - 1) * N {
             self.move_back(skip);
         } else {
             self.off += skip;
@@ -795,7 +807,7 @@ impl<const N: usize> Accumulator<N> {
     }
 
     /// Moves the rejected candidate (the new one is its end) to the start
-    /// of the buffer, so that the new one starts at `skip` and `off <= N`
+    /// of the buffer, so that the new one starts at `skip` and `off <= (ROOM - 1) * N`
     /// holds again. A whole frame's length moves, a constant: a few word
     /// copies rather than a call to `memmove`.
     #[inline(always)]
@@ -805,10 +817,10 @@ impl<const N: usize> Accumulator<N> {
             let bytes = flat.get(off..off + N);
             bytes.and_then(|b| <[u8; N]>::try_from(b).ok())
         };
-        if let (Some(bytes), [first, _]) = (held(self.buf.as_flattened()), &mut self.buf) {
+        if let (Some(bytes), [first, ..]) = (held(self.buf.as_flattened()), &mut self.buf) {
             *first = bytes;
         }
-        if let (Some(xors), [first, _]) = (held(self.xor_at.as_flattened()), &mut self.xor_at) {
+        if let (Some(xors), [first, ..]) = (held(self.xor_at.as_flattened()), &mut self.xor_at) {
             *first = xors;
         }
         self.off = skip;
