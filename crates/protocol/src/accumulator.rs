@@ -130,20 +130,20 @@ pub struct Stats {
 /// point. When the candidate fails, the next candidate is the lowest noted
 /// offset, or a partial preamble at the end: found with one
 /// `trailing_zeros`, checked with one XOR once its last byte arrives, and
-/// moved to by advancing an offset into a buffer of two frames' room, not
-/// by moving bytes (a frame's length of them is moved back when the offset
+/// moved to by advancing an offset into a buffer of [`ROOM`] frames' room,
+/// not by moving bytes (a frame's length of them is moved back when the offset
 /// would pass a frame's length). Every byte is thus looked at once,
 /// whatever the input; a candidate's bytes that arrive as one word (4
 /// bytes, as on back-to-back preambles) are stored, XORed and searched
 /// for a preamble's end as a word.
 #[derive(Debug, Clone)]
 pub struct Accumulator<const N: usize> {
-    /// Room for two frames: the candidate is `buf[off..off + len]`.
-    buf: [[u8; N]; 2],
+    /// Room for [`ROOM`] frames: the candidate is `buf[off..off + len]`.
+    buf: [[u8; N]; ROOM],
     /// At the buffer position of a preamble's last byte, the prefix XOR
     /// through it (other positions may hold the prefix XOR there, or
     /// anything: only preamble ends are read).
-    xor_at: [[u8; N]; 2],
+    xor_at: [[u8; N]; ROOM],
     off: usize,
     len: usize,
     /// XOR of every byte stored since the accumulator was made.
@@ -161,6 +161,10 @@ pub struct Accumulator<const N: usize> {
     /// Bytes of partial frames forgotten (by [`Accumulator::clear`] or the
     /// timeout): neither skipped nor in a frame.
     forgotten: u64,
+    /// Candidates that their last word completed and that were dropped
+    /// for a bad checksum: each is 4 bytes and a checksum error more than
+    /// `stats` says (one counter where the case repeats every 4 bytes).
+    word_drops: u64,
 }
 
 impl<const N: usize> Default for Accumulator<N> {
@@ -168,6 +172,13 @@ impl<const N: usize> Default for Accumulator<N> {
         Self::new()
     }
 }
+
+/// The frames' room in an accumulator's buffer: a rejected candidate's
+/// successor starts further on in it, and only when the end of the room
+/// is reached is a frame's length of bytes moved back to its start. More
+/// room, fewer moves: on back-to-back preambles one every `3 * N / 4`
+/// candidates rather than every `N / 4` with room for two.
+const ROOM: usize = 4;
 
 /// The preamble as a little-endian `u32`: its first byte the lowest.
 const PREAMBLE_LE: u32 = u32::from_le_bytes(PREAMBLE);
@@ -192,35 +203,6 @@ fn preamble_in(window: u32, word: u32) -> Option<usize> {
     }
 }
 
-/// The XOR of `bytes`, and whether `needle` is among them, eight bytes at
-/// a time.
-#[inline(always)]
-fn xor_and_find(bytes: &[u8], needle: u8) -> (u8, bool) {
-    const ONES: u64 = 0x0101_0101_0101_0101;
-    const HIGHS: u64 = 0x8080_8080_8080_8080;
-    let words = bytes.chunks_exact(8);
-    let rest = words.remainder();
-    let (mut xor, mut zero_bytes) = (0u64, 0u64);
-    for word in words {
-        let w = u64::from_le_bytes(<[u8; 8]>::try_from(word).unwrap_or([0; 8]));
-        xor ^= w;
-        // A byte of `t` is zero where `w` holds the needle; this sets its
-        // high bit (and sets none when no byte is zero).
-        let t = w ^ (ONES * u64::from(needle));
-        zero_bytes |= t.wrapping_sub(ONES) & !t & HIGHS;
-    }
-    let folded = xor ^ (xor >> 32);
-    let folded = folded ^ (folded >> 16);
-    let folded = folded ^ (folded >> 8);
-    let mut x = folded as u8;
-    let mut found = zero_bytes != 0;
-    for &b in rest {
-        x ^= b;
-        found |= b == needle;
-    }
-    (x, found)
-}
-
 impl<const N: usize> Accumulator<N> {
     /// Stores four bytes at buffer position `base`, with the prefix XORs
     /// through each of them (the running XOR before them being `run`);
@@ -228,10 +210,11 @@ impl<const N: usize> Accumulator<N> {
     #[inline(always)]
     fn store_word(&mut self, base: usize, bytes: [u8; 4], run: u8) -> (u32, u32) {
         let v = u32::from_le_bytes(bytes);
-        // Byte `k` of `p`: the prefix XOR through byte `k`.
-        let mut p = v ^ (v << 8);
+        // Byte `k` of `p`: the prefix XOR through byte `k` (`run` taken in
+        // with the first byte is carried into every one).
+        let mut p = v ^ u32::from(run);
+        p ^= p << 8;
         p ^= p << 16;
-        p ^= 0x0101_0101 * u32::from(run);
         let dst = self.buf.as_flattened_mut().get_mut(base..base + 4);
         let xors = self.xor_at.as_flattened_mut().get_mut(base..base + 4);
         if let (Some(dst), Some(xors)) = (
@@ -264,8 +247,8 @@ impl<const N: usize> Accumulator<N> {
         #[allow(clippy::let_unit_value)]
         let () = Self::FITS;
         Accumulator {
-            buf: [[0; N]; 2],
-            xor_at: [[0; N]; 2],
+            buf: [[0; N]; ROOM],
+            xor_at: [[0; N]; ROOM],
             off: 0,
             len: 0,
             run: 0,
@@ -280,6 +263,7 @@ impl<const N: usize> Accumulator<N> {
                 skipped: 0,
             },
             forgotten: 0,
+            word_drops: 0,
         }
     }
 
@@ -288,10 +272,16 @@ impl<const N: usize> Accumulator<N> {
     pub fn stats(&self) -> Stats {
         // Every byte fed is held, in a frame, forgotten or skipped: the
         // skipped ones are what the others leave, so no step counts them.
+        let bytes = self
+            .stats
+            .bytes
+            .wrapping_add(self.word_drops.wrapping_mul(4));
         let framed = self.stats.frames.wrapping_mul(N as u64);
-        let skipped = self.stats.bytes.wrapping_sub(framed);
+        let skipped = bytes.wrapping_sub(framed);
         let skipped = skipped.wrapping_sub(self.len as u64);
         Stats {
+            bytes,
+            crc_errors: self.stats.crc_errors.wrapping_add(self.word_drops),
             skipped: skipped.wrapping_sub(self.forgotten),
             ..self.stats
         }
@@ -389,12 +379,17 @@ impl<const N: usize> Accumulator<N> {
         frame: impl FnOnce(&[u8; N]) -> F,
     ) -> Feed<'a, F> {
         // The case that repeats on hostile input (a candidate every few
-        // bytes): inside a candidate, with the rest of it in `input`.
-        if self.len >= PREAMBLE.len() {
+        // bytes): inside a candidate, with the rest of it in `input`. A
+        // candidate that needs one word more (a rejected one's successor
+        // on back-to-back preambles) is looked for first, by its length
+        // alone (for `N < 8` that length is a partial preamble's).
+        let word_short = N - 4 >= PREAMBLE.len() && self.len == N - 4;
+        if word_short {
+            if let Some((word, rest)) = input.split_first_chunk::<4>() {
+                return self.last_word(*word, rest, frame);
+            }
+        } else if self.len >= PREAMBLE.len() {
             if let Some((chunk, rest)) = input.split_at_checked(N - self.len) {
-                if let Ok(word) = <[u8; 4]>::try_from(chunk) {
-                    return self.last_word(word, rest, frame);
-                }
                 self.extend(chunk);
                 self.stats.bytes += chunk.len() as u64;
                 return self.complete(rest, frame);
@@ -456,7 +451,7 @@ impl<const N: usize> Accumulator<N> {
         }
         self.len = len;
         // What is held is always the preamble's first bytes: write all
-        // four (room is there, as `off <= N`); those past `len` are
+        // four (room is there, as `off <= (ROOM - 1) * N`); those past `len` are
         // overwritten before they count.
         if let Some(dst) = self
             .buf
@@ -492,7 +487,11 @@ impl<const N: usize> Accumulator<N> {
         rest: &'a [u8],
         frame: impl FnOnce(&[u8; N]) -> F,
     ) -> Feed<'a, F> {
-        let (off, len, window, mut starts) = (self.off, self.len, self.window, self.starts);
+        // The offset is never past the last frame's room; saying so here
+        // lets the two buffer accesses below go without a bounds check
+        // (and the case that repeats with fewer branches).
+        let off = self.off.min((ROOM - 1) * N);
+        let (len, window, mut starts) = (N - 4, self.window, self.starts);
         let base = off + len;
         let (v, p) = self.store_word(base, bytes, self.run);
         if let Some(q) = preamble_in(window, v) {
@@ -501,16 +500,17 @@ impl<const N: usize> Accumulator<N> {
         let run = (p >> 24) as u8;
         self.run = run;
         self.window = v;
-        self.stats.bytes += 4;
         let opened = self.xor_at.as_flattened().get(off + PREAMBLE.len() - 1);
-        if starts == 0 || opened.copied().unwrap_or(!run) == run {
+        // One branch for both: `|`, not `||`.
+        if (starts == 0) | (opened.copied().unwrap_or(!run) == run) {
             // A frame, or a bad checksum with no whole preamble after the
             // candidate's own: the general way.
             self.starts = starts;
             self.len = len + 4;
+            self.stats.bytes += 4;
             return self.complete(rest, frame);
         }
-        self.stats.crc_errors += 1;
+        self.word_drops += 1;
         self.skip_to_preamble(starts);
         Feed::Dropped {
             reason: DropReason::BadCrc,
@@ -541,7 +541,7 @@ impl<const N: usize> Accumulator<N> {
             self.buf.as_flattened_mut().get_mut(base..end),
             self.xor_at.as_flattened_mut().get_mut(base..end),
         ) else {
-            return; // unreachable: `off <= N` and `len + chunk.len() <= N`
+            return; // unreachable: `off <= (ROOM - 1) * N` and `len + chunk.len() <= N`
         };
         let (mut run, mut window, mut starts) = (self.run, self.window, self.starts);
         // The candidate byte the next one of `chunk` becomes (`at >= 4`).
@@ -554,9 +554,9 @@ impl<const N: usize> Accumulator<N> {
             d.copy_from_slice(&bytes);
             let v = u32::from_le_bytes(bytes);
             // Byte `k` of `p`: the prefix XOR through byte `k`.
-            let mut p = v ^ (v << 8);
+            let mut p = v ^ u32::from(run);
+            p ^= p << 8;
             p ^= p << 16;
-            p ^= 0x0101_0101 * u32::from(run);
             x.copy_from_slice(&p.to_le_bytes());
             run = (p >> 24) as u8;
             if let Some(q) = preamble_in(window, v) {
@@ -603,41 +603,120 @@ impl<const N: usize> Accumulator<N> {
     }
 
     /// [`Accumulator::extend`] for a chunk of more than 8 bytes (a frame's
-    /// body in one piece): copied and XORed a slice at a time, and
-    /// searched for preambles byte by byte only if it holds a preamble's
-    /// last byte.
+    /// body in one piece): copied, XORed and searched for a preamble's
+    /// last byte eight bytes at a time (the last eight overlapping the
+    /// word before when the length is not a multiple of 8), and searched
+    /// for whole preambles (see [`Accumulator::note_preambles`]) only if
+    /// it holds such a byte.
     #[inline(never)]
     fn extend_long(&mut self, chunk: &[u8]) {
+        const ONES: u64 = 0x0101_0101_0101_0101;
+        const HIGHS: u64 = 0x8080_8080_8080_8080;
         let base = self.off + self.len;
-        if let Some(dst) = self
+        let Some(dst) = self
             .buf
             .as_flattened_mut()
             .get_mut(base..base + chunk.len())
-        {
-            dst.copy_from_slice(chunk);
+        else {
+            return; // unreachable: `off <= (ROOM - 1) * N` and `len + chunk.len() <= N`
+        };
+        let needle = ONES * u64::from(PREAMBLE[3]);
+        let (mut xor, mut found) = (0u64, 0u64);
+        // A byte of `t` is zero where `w` holds the needle; this sets a
+        // high bit then (and sets none when no byte is zero).
+        let mut take = |w: u64| {
+            xor ^= w;
+            let t = w ^ needle;
+            found |= t.wrapping_sub(ONES) & !t & HIGHS;
+        };
+        for (w, d) in chunk.chunks_exact(8).zip(dst.chunks_exact_mut(8)) {
+            d.copy_from_slice(w);
+            take(u64::from_le_bytes(<[u8; 8]>::try_from(w).unwrap_or([0; 8])));
         }
-        let (xor, holds_last) = xor_and_find(chunk, PREAMBLE[3]);
-        if holds_last {
-            let xor_at = self.xor_at.as_flattened_mut();
-            let (mut run, mut window) = (self.run, self.window);
-            for (k, &b) in chunk.iter().enumerate() {
-                run ^= b;
-                window = window >> 8 | u32::from(b) << 24;
-                if window == PREAMBLE_LE {
-                    let j = self.len + k + 1 - PREAMBLE.len();
-                    self.starts |= 1u64.wrapping_shl(j as u32);
-                    if let Some(slot) = xor_at.get_mut(base + k) {
-                        *slot = run;
+        let new = chunk.len() % 8;
+        if new != 0 {
+            // The last eight bytes, of which the last `new` are not taken
+            // yet: the others are shifted out (zeros, not the needle).
+            let at = chunk.len() - 8;
+            let last = chunk.get(at..).and_then(|l| <[u8; 8]>::try_from(l).ok());
+            let last = last.unwrap_or([0; 8]);
+            if let Some(d) = dst.get_mut(at..) {
+                d.copy_from_slice(&last);
+            }
+            take(u64::from_le_bytes(last) >> (8 * (8 - new)));
+        }
+        let xor = xor ^ (xor >> 32);
+        let xor = xor ^ (xor >> 16);
+        let xor = xor ^ (xor >> 8);
+        if found != 0 {
+            self.note_preambles(base, chunk);
+        }
+        let last = chunk.get(chunk.len() - 4..).unwrap_or(&[0; 4]);
+        self.window = u32::from_le_bytes(<[u8; 4]>::try_from(last).unwrap_or([0; 4]));
+        self.run ^= xor as u8;
+        self.len += chunk.len();
+    }
+
+    /// Notes every preamble that ends among `chunk`, the candidate's bytes
+    /// from buffer position `base` on (`window` still its last four bytes
+    /// before them, so a preamble may begin before `chunk`).
+    ///
+    /// Only a preamble's last byte, `DE`, can end one: they are found eight
+    /// bytes at a time, and the four bytes ending at each are compared as
+    /// a word taken from the eight (and the four before them). No byte
+    /// waits for the one before it, as it would through a window shifted
+    /// a byte at a time, and nothing is read back from the buffer just
+    /// written. The prefix XOR at a preamble's end comes from the XORs of
+    /// the word's first bytes, taken in the word. Kept out of line: most
+    /// frames' bodies hold no `DE`, and their path stays short without it.
+    #[inline(never)]
+    fn note_preambles(&mut self, base: usize, chunk: &[u8]) {
+        const ONES: u64 = 0x0101_0101_0101_0101;
+        const LOWS: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+        let xor_at = self.xor_at.as_flattened_mut();
+        let (mut run, mut starts, mut before) = (self.run, self.starts, self.window);
+        // Candidate byte and buffer position of the word's first byte.
+        let (mut at, mut pos) = (self.len, base);
+        let mut scan = |w: u64| {
+            // High bit of each byte of `w` that is `DE` (exactly: no
+            // borrow runs from one byte into the next).
+            let t = w ^ (ONES * u64::from(PREAMBLE[3]));
+            let mut ends = !(((t & LOWS) + LOWS) | t | LOWS);
+            // Byte `i` of `p`: the XOR of the word's bytes through `i`.
+            let mut p = w ^ (w << 8);
+            p ^= p << 16;
+            p ^= p << 32;
+            while ends != 0 {
+                let i = ends.trailing_zeros() / 8;
+                ends &= ends - 1;
+                // The four bytes through byte `i` of `w`.
+                let four = ((u128::from(w) << 32 | u128::from(before)) >> (8 * (i + 1))) as u32;
+                if four == PREAMBLE_LE {
+                    let i = i as usize;
+                    starts |= 1u64.wrapping_shl((at + i - 3) as u32);
+                    if let Some(slot) = xor_at.get_mut(pos + i) {
+                        *slot = run ^ (p >> (8 * i)) as u8;
                     }
                 }
             }
-            self.window = window;
-        } else {
-            let last = chunk.get(chunk.len() - 4..).unwrap_or(&[0; 4]);
-            self.window = u32::from_le_bytes(<[u8; 4]>::try_from(last).unwrap_or([0; 4]));
+            run ^= (p >> 56) as u8;
+            before = (w >> 32) as u32;
+            at += 8;
+            pos += 8;
+        };
+        let mut rest = chunk;
+        while let Some((word, tail)) = rest.split_first_chunk::<8>() {
+            scan(u64::from_le_bytes(*word));
+            rest = tail;
         }
-        self.run ^= xor;
-        self.len += chunk.len();
+        if !rest.is_empty() {
+            // The last eight bytes (`chunk` holds more), shifted so that
+            // the ones not scanned yet come first and zeros (not `DE`, and
+            // leaving the XORs as they are) fill the rest.
+            let last = chunk.last_chunk::<8>().copied().unwrap_or([0; 8]);
+            scan(u64::from_le_bytes(last) >> (8 * (8 - rest.len())));
+        }
+        self.starts = starts;
     }
 
     /// How many of the candidate's last bytes are a preamble's first bytes
@@ -720,7 +799,7 @@ impl<const N: usize> Accumulator<N> {
     /// Moves the start of the candidate `skip` bytes on.
     #[inline(always)]
     fn advance(&mut self, skip: usize) {
-        if self.off + skip > N {
+        if self.off + skip > (ROOM - 1) * N {
             self.move_back(skip);
         } else {
             self.off += skip;
@@ -728,7 +807,7 @@ impl<const N: usize> Accumulator<N> {
     }
 
     /// Moves the rejected candidate (the new one is its end) to the start
-    /// of the buffer, so that the new one starts at `skip` and `off <= N`
+    /// of the buffer, so that the new one starts at `skip` and `off <= (ROOM - 1) * N`
     /// holds again. A whole frame's length moves, a constant: a few word
     /// copies rather than a call to `memmove`.
     #[inline(always)]
@@ -738,10 +817,10 @@ impl<const N: usize> Accumulator<N> {
             let bytes = flat.get(off..off + N);
             bytes.and_then(|b| <[u8; N]>::try_from(b).ok())
         };
-        if let (Some(bytes), [first, _]) = (held(self.buf.as_flattened()), &mut self.buf) {
+        if let (Some(bytes), [first, ..]) = (held(self.buf.as_flattened()), &mut self.buf) {
             *first = bytes;
         }
-        if let (Some(xors), [first, _]) = (held(self.xor_at.as_flattened()), &mut self.xor_at) {
+        if let (Some(xors), [first, ..]) = (held(self.xor_at.as_flattened()), &mut self.xor_at) {
             *first = xors;
         }
         self.off = skip;
@@ -867,26 +946,6 @@ mod tests {
 
     fn cmd(c: Command) -> [u8; 27] {
         CommandFrame::from(c).to_bytes()
-    }
-
-    #[test]
-    fn xor_and_find_agrees_with_bytewise() {
-        let mut x = 0x1234_5678_9abc_def0_u64;
-        for len in 0..70 {
-            for _ in 0..50 {
-                let bytes: Vec<u8> = (0..len)
-                    .map(|_| {
-                        x ^= x << 13;
-                        x ^= x >> 7;
-                        x ^= x << 17;
-                        // Often the needle and its neighbours.
-                        [0xDE, 0xDD, 0xDF, 0x00, x as u8][(x >> 20) as usize % 5]
-                    })
-                    .collect();
-                let want = (crate::crc::xor8(&bytes), bytes.contains(&0xDE));
-                assert_eq!(xor_and_find(&bytes, 0xDE), want, "{bytes:02x?}");
-            }
-        }
     }
 
     #[test]
