@@ -263,6 +263,13 @@ pub struct Plant {
     throttles: [i8; 4],
     /// [`MotorStep::drive`] of each motor's bridge voltage at `throttles`.
     drive: [f64; 4],
+    /// The throttles and the battery voltage (by its bits) that `drive`
+    /// was worked out for; `None` when it must be worked out again.
+    drive_for: Option<([i8; 4], u64)>,
+    /// The last step changed no bit of the state, and neither the
+    /// throttles nor anything else the step reads has changed since: every
+    /// step until then is that same step, so none need be taken.
+    settled: bool,
     motors: [DcMotor; 4],
     imu: Imu,
     tof: Tof,
@@ -315,6 +322,8 @@ impl Plant {
             contact: false,
             throttles: [0; 4],
             drive: [0.0; 4],
+            drive_for: None,
+            settled: false,
             motors: [DcMotor::new(); 4],
             trig: SinCosMemo::new(),
         })
@@ -356,6 +365,9 @@ impl Plant {
         // Integration does not read the clock: it moves by the whole
         // interval at once (the sum of `n` saturating steps).
         self.time_us = self.time_us.saturating_add(step.saturating_mul(n));
+        if self.settled {
+            return;
+        }
         let mut done = 0;
         while done < n {
             // Driving straight, the short step.
@@ -375,7 +387,9 @@ impl Plant {
                 // A step that changed no bit of the state at rest, with the
                 // throttles held: every step after it is the same step.
                 // Skip to the end (the noise streams are not touched by
-                // stepping, only by sensor reads).
+                // stepping, only by sensor reads), and the steps of later
+                // runs too while nothing changes.
+                self.settled = true;
                 break;
             }
         }
@@ -383,11 +397,15 @@ impl Plant {
 
     /// Holds `throttles` (clamped to -100..=100) and what they drive.
     fn set_throttles(&mut self, throttles: [i8; 4]) {
-        self.throttles = throttles.map(|t| t.clamp(-100, 100));
+        let throttles = throttles.map(|t| t.clamp(-100, 100));
         let (motor, battery) = (self.d.motor, self.cfg.battery_v);
-        self.drive = self
-            .throttles
-            .map(|t| motor.drive(bridge_voltage(t, battery)));
+        let key = Some((throttles, battery.to_bits()));
+        if self.drive_for != key {
+            self.throttles = throttles;
+            self.drive = throttles.map(|t| motor.drive(bridge_voltage(t, battery)));
+            self.drive_for = key;
+            self.settled = false;
+        }
     }
 
     /// Up to `max` steps of a rover driving straight (yaw rate `+0.0`,
@@ -626,6 +644,7 @@ impl Plant {
         self.yaw_rate = 0.0;
         self.accel = 0.0;
         self.contact = false;
+        self.settled = false;
         Ok(())
     }
 
@@ -639,6 +658,8 @@ impl Plant {
             return Err(PlantError::BadBattery { volts, min, max });
         }
         self.cfg.battery_v = volts;
+        self.drive_for = None;
+        self.settled = false;
         Ok(())
     }
 
