@@ -52,6 +52,19 @@ pub fn render(r: &Report) -> String {
             format!("<= {CPU_GOAL}"),
             row[1].clone(),
         ]);
+        let sys = set
+            .and_then(|s| s.stats(Client::Sdk))
+            .and_then(|st| st.sys_us);
+        if let (Some(a), Some(b), None) = (sys, cpu(Client::Pyserial), set.and_then(|s| s.baud)) {
+            if b > 0.0 {
+                t.row([
+                    "the same, the SDK's system time alone".to_string(),
+                    format!("{} µs: {}", f(a, 1), f(a / b, 2)),
+                    "(the kernel's part of a blocking request/response)".to_string(),
+                    String::new(),
+                ]);
+            }
+        }
     }
 
     if let Some(sys) = measured(r.syscalls.as_ref()) {
@@ -178,7 +191,7 @@ pub fn render(r: &Report) -> String {
 
 /// What each change bought, as measured when it was made (before and after
 /// in one session, the command given).
-const NOTES: [&str; 9] = [
+const NOTES: [&str; 12] = [
     "Accumulators: a rejected candidate is not rescanned. Where each preamble ends \
      inside a candidate (a bit per offset) and the running XOR there are noted as the \
      bytes arrive, so the next candidate is found by `trailing_zeros` and checked by one \
@@ -217,6 +230,23 @@ const NOTES: [&str; 9] = [
      32-byte boundary on this CPU): 1.17 to 1.84 ms for the response accumulator in \
      that session, at an unchanged instruction count. The property tests against the \
      reference model and the previous implementation are unchanged and pass.",
+    "Accumulators, third step: a long chunk is copied, XORed and searched for `DE` a \
+     word at a time without a call to `memcpy`, and its preambles are found from the \
+     `DE` bytes with the four bytes before each in registers (no window shifted a byte \
+     at a time, which made a chain of dependent shifts); a candidate one word short is \
+     known by its length; a candidate dropped at its last word is counted once (four \
+     skipped bytes and a checksum error follow from one counter); the buffer holds four \
+     frames, so a rejected candidate's bytes move back a third as often. Instructions \
+     a byte, command / response, same session: back-to-back preambles 18.13 / 17.62 to \
+     15.36 / 15.09, noise 11.09 / 11.10 to 11.12 / 11.13, valid frames 13.84 / 10.12 to \
+     12.51 / 9.93 (preambles at 0.72 / 0.74 of noise). Divan medians, 1 MiB, alternating \
+     runs: preambles 439 / 458 to 500 / 611 MB/s, near-valid 350 / 421 to 450 / 551 MB/s. \
+     The noise loop's machine code is the same in every build, but its time follows \
+     where it lands against 32-byte boundaries (this CPU slows a compare-and-jump that \
+     crosses or ends on one): 578 MB/s in some builds and 900 in others, which moves a \
+     ratio to noise by up to half while the instruction counts stay put. Minimal board \
+     image 20,140 to 20,812 B of flash, 2,952 to 3,064 B of RAM. `d3_previous.rs` and \
+     `prop.rs` are unchanged and pass; 30 s of each accumulator fuzz target, no crash.",
     "Twin, second step (`valgrind --tool=callgrind twin_speed 60`, 47.7 million \
      instructions before): the plant steps four motors with the same inputs once \
      (46.9); the firmware stops feeding UART input once it is used up (46.2); without \
@@ -231,6 +261,25 @@ const NOTES: [&str; 9] = [
      and the sensor noise's `ln` and `sin_cos` (about 14 % of the samples), which no \
      exact rewrite shortens. The goldens (`golden.rs`, `determinism.rs`) are unchanged \
      and pass.",
+    "Twin, third step, changing bits on purpose: the motors' step takes its constants \
+     folded in once (`MotorStep`: the current's decay and drive, back-EMF, torque over \
+     the wheel radius and viscous drag as multiplications, no division a step); the \
+     sensor noise draws its normal deviates by `rand_distr`'s ziggurat instead of \
+     Box-Muller (a logarithm, a root and a sine a pair); a plant whose last step changed \
+     no bit takes none until its throttles, battery or pose change; the example sends a \
+     prebuilt NOP frame and drains each answer into one buffer \
+     (`Twin::drain_uart_output`). `valgrind --tool=callgrind twin_speed 60`: 34.30 \
+     million instructions before, 32.09 after the motor step, 27.80 after the ziggurat, \
+     26.50 after the buffer, 26.44 with the accumulators' third step, 25.67 after the \
+     settled plant: 0.75 of before. `twin_speed 600`, 15 alternating runs of the two \
+     builds, one session: median 5246x before (4561x to 5993x), 9884x after (6840x to \
+     11654x), 1.88 times; a single run's figure moves by a third with the host's load. \
+     The pose, speed, yaw rate and currents move by rounding alone (over the golden \
+     run's two minutes at most 7e-15 m, 5e-15 rad and 8e-16 A from before), and every \
+     noisy sample is a different draw from the same distribution; the golden digest \
+     (`crates/sim/tests/it/golden.rs`) was retaken with that said beside it, and \
+     `straight_steps_change_no_bit` still holds the straight loop to the general step \
+     bit for bit.",
     "UART, the twin's turnaround: after an answer's last byte a paced twin keeps \
      polling for 2 ms instead of blocking until the next command wakes it \
      (`PACED_TURNAROUND` in `crates/sim/src/serve.rs`), so a command's 27 byte times \
@@ -241,8 +290,10 @@ const NOTES: [&str; 9] = [
      its CPU per wall second is unchanged while a host drives it; idle, it blocks in `poll` \
      as before.",
     "Tried and dropped: stepping the second motor of a side only when it differs from \
-     the first (the divisions halve) bought nothing measurable; the plant's step is a \
-     chain of dependent divisions that no exact rewrite shortens.",
+     the first (the divisions halve) bought nothing measurable; a bounding-box test at \
+     the heading before the corners' (exact: its margin is far above their rounding) \
+     bought nothing either, as only about 2,600 of the 107,000 straight steps of \
+     `twin_speed 60` come near enough to a wall to need the corners.",
     "SDK serial transport: after a command the client announces the reply's length \
      (`Transport::expect_reply`); the port waits for its first byte, lets the wire \
      time of the rest go by less a byte and a half and the timer's slack, then reads what has \
@@ -253,16 +304,24 @@ const NOTES: [&str; 9] = [
      it), unpaced 7.0 to 5.0. CPU per command over the paced twin, same session: 220 to \
      460 µs before, 60 to 90 µs after, pyserial 310 to 470 µs; the median round trip \
      unchanged (5.835 to 5.855 ms before, 5.830 to 6.005 ms after, load-dependent).",
-    "Unpaced, the SDK needs five calls (clear check, wait for room, write, wait, read) \
-     where pyserial makes four. The floor is lower than the goal: a client that makes \
-     only one write, one `select` and one read a command (`bench/raw_ping.py`, \
-     Python's `os` calls, no pyserial) spends 10.7 µs of system time a command \
-     against the unpaced twin (median of 3 rounds of 10 000, 10.4 to 11.9), already \
-     0.25 of pyserial's whole CPU a command in the same run (42.7 µs; the SDK 19.1 µs, \
-     0.45). \
-     `serialport` polls before each write; writing to the descriptor directly would \
-     save that call, but the crate hands out no safe handle to it (the workspace \
-     forbids `unsafe`).",
+    "SDK serial transport, second step: on Unix the port's descriptor is written and \
+     read directly, non-blocking (the port's own `write` and `read` each `poll` first), \
+     so a frame goes out in one call and, once a paced reply's wire time has gone by, \
+     what has come is read without waiting first; and a client asks the link for stale \
+     input only when the line is not quiet (P7: after a timeout, whose answer may still \
+     come, stray bytes or an answer that was not the last byte read, until every frame \
+     written has had its answer). `strace -f -c`, per command: unpaced 5.0 to 3.0 (one \
+     write, one `ppoll`, one read), paced 8.5 to 6.8. One twin of each kind, the two \
+     builds alternating, 3 rounds, same session: unpaced CPU per command 18.5 to 15.1 \
+     µs (pyserial 41.3 µs), median round trip 51 to 44 µs; paced median round trip \
+     5.766 to 5.758 ms, 0 of 3000 answers lost on either link.",
+    "Unpaced, the SDK now makes the fewest calls a request/response needs, and most of \
+     its CPU is system time (the table's row under its CPU: the write to the pty, the \
+     blocking wait with its two context switches, the read). A client that blocks for \
+     its answer pays that whatever it does around it, and one that polls without \
+     blocking spends the whole round trip on a CPU; where that system time alone comes \
+     near a fifth of pyserial's whole CPU, as in this run, the goal of 0.2 is out of \
+     reach of a blocking client.",
     "UART gap that is left, per round trip over the 66-byte wire time (untraced, the \
      figures above): the unpaced median round trip (two pty hops, the serve loop, the \
      firmware, the client's wake-up) is what a paced command adds to its wire time, \

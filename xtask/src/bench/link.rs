@@ -138,6 +138,8 @@ pub struct Stats {
     /// CPU µs a command: (CPU of the rounds less a start-up run each) over
     /// (commands less the start-up run's each).
     pub cpu_us: Option<f64>,
+    /// The system-time part of `cpu_us`, µs a command.
+    pub sys_us: Option<f64>,
     /// CPU of the 1-command run, ms.
     pub startup_ms: Option<f64>,
     /// Twin CPU s per wall s.
@@ -205,10 +207,15 @@ impl Set {
         let cpu: f64 = rounds.iter().map(|r| r.user_s + r.sys_s).sum();
         let twin: f64 = rounds.iter().map(|r| r.twin_cpu_s).sum();
         let per_s = |v: f64| if elapsed > 0.0 { v / elapsed } else { 0.0 };
-        let cpu_us = start.and_then(|s0| {
-            let n = f64::from(sent) - k as f64 * f64::from(s0.sent);
-            (n > 0.0).then(|| (cpu - k as f64 * (s0.user_s + s0.sys_s)) / n * 1e6)
-        });
+        let sys: f64 = rounds.iter().map(|r| r.sys_s).sum();
+        let per_command = |total: f64, of_start: fn(&Run) -> f64| {
+            start.and_then(|s0| {
+                let n = f64::from(sent) - k as f64 * f64::from(s0.sent);
+                (n > 0.0).then(|| (total - k as f64 * of_start(s0)) / n * 1e6)
+            })
+        };
+        let cpu_us = per_command(cpu, |s0| s0.user_s + s0.sys_s);
+        let sys_us = per_command(sys, |s0| s0.sys_s);
         let med = |g: fn(&Run) -> Option<f64>| median(rounds.iter().filter_map(|r| g(r)).collect());
         Some(Stats {
             rounds: k,
@@ -216,6 +223,7 @@ impl Set {
             answered,
             rate: per_s(f64::from(answered)),
             cpu_us,
+            sys_us,
             startup_ms: start.map(|s| (s.user_s + s.sys_s) * 1e3),
             twin_per_s: per_s(twin),
             twin_us: if answered > 0 {
