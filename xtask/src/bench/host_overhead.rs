@@ -13,8 +13,9 @@ pub fn render(set: &Set) -> String {
     let mut s = md::para(&format!(
         "The same twin without `--baud`: bytes cross the pseudo-terminal at once, so a \
          round trip is what the host adds (two pty hops, the twin's serve loop, the \
-         firmware core, the client). {} NOPs a client, in turn:",
-        set.count
+         firmware core, the client). {} round(s) of {} NOPs a client, the clients taking \
+         turns (a round lasts under a second, so the figures pool the rounds):",
+        set.rounds, set.count
     ));
     s.push_str(&md::commands(&set.commands()));
     let us = |ms: Option<f64>| opt(ms.map(|v| v * 1e3), 0);

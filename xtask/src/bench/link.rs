@@ -563,7 +563,7 @@ pub fn measure(ctx: &mut Ctx, setting: Setting) -> Result<Measured<Set>> {
     let (count, rounds, baud, name) = match (setting, ctx.quick) {
         (Setting::Paced, false) => (1500, 3, Some(super::wire::BAUD), "paced"),
         (Setting::Paced, true) => (200, 1, Some(super::wire::BAUD), "paced"),
-        (Setting::Unpaced, false) => (10_000, 1, None, "unpaced"),
+        (Setting::Unpaced, false) => (10_000, 5, None, "unpaced"),
         (Setting::Unpaced, true) => (1000, 1, None, "unpaced"),
     };
     let rover = rover(ctx)?;

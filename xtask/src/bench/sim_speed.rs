@@ -30,9 +30,10 @@ fn one() -> u32 {
 }
 
 /// Runs of the example in one measurement: a run lasts a tenth of a second,
-/// so one preemption moves a single run's figure; the median of several
-/// does not.
-pub const RUNS: u32 = 9;
+/// so one preemption moves a single run's figure, and the host's load
+/// moves runs by a third for seconds at a time; the median of many moves
+/// less.
+pub const RUNS: u32 = 21;
 
 /// The factor in the example's last line (`... speed factor 7146x`).
 pub fn parse(printed: &str) -> Option<f64> {

@@ -211,6 +211,39 @@ impl MotorStep {
     pub fn drive(&self, volts: f64) -> f64 {
         self.amps_per_volt * volts
     }
+
+    /// The step of a body driven by four such motors that share one
+    /// current and one ground speed, whose speed changes by `dv4_per_n`
+    /// times one motor's force in a step (four motors' force over its
+    /// mass, times the step).
+    #[must_use]
+    pub fn four_wheels(&self, dv4_per_n: f64) -> FourWheels {
+        FourWheels {
+            glide: 1.0 - dv4_per_n * (self.force_per_amp * self.back_amps + self.drag),
+            pull: dv4_per_n * self.force_per_amp * self.keep,
+            push_per_drive: dv4_per_n * self.force_per_amp,
+        }
+    }
+}
+
+/// [`DcMotor::step_force`] of four motors in step, worked into the body's
+/// speed: `v' = glide * v + pull * i + push` with `push` the drive's share
+/// ([`FourWheels::push`]). The new speed depends on the old current and
+/// speed alone, so a step is two short chains side by side, not one long
+/// one. Same model, so the same results to rounding.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FourWheels {
+    glide: f64,
+    pull: f64,
+    push_per_drive: f64,
+}
+
+impl FourWheels {
+    /// What [`MotorStep::drive`]'s `drive` adds to the speed a step.
+    #[must_use]
+    pub fn push(&self, drive: f64) -> f64 {
+        self.push_per_drive * drive
+    }
 }
 
 /// The electrical and torque state of one motor.
@@ -250,6 +283,24 @@ impl DcMotor {
         let i = (drive + c.keep * self.current_a) - c.back_amps * ground_speed;
         self.current_a = i;
         c.force_per_amp * i - c.drag * ground_speed
+    }
+
+    /// One step of four motors like this one, in step at ground speed
+    /// `speed` ([`MotorStep::four_wheels`]): advances the current and
+    /// returns the body's speed after the drive force (before Coulomb
+    /// friction), m/s.
+    #[inline(always)]
+    pub fn step_four(
+        &mut self,
+        c: &MotorStep,
+        w: &FourWheels,
+        drive: f64,
+        push: f64,
+        speed: f64,
+    ) -> f64 {
+        let i = self.current_a;
+        self.current_a = (drive + c.keep * i) - c.back_amps * speed;
+        (w.glide * speed + w.pull * i) + push
     }
 
     /// Torque at the wheel from the current and viscous friction, without
@@ -341,6 +392,31 @@ mod tests {
                         );
                         assert!(close(f, force), "{volts} {speed} {i0}: {f} {force}");
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn four_in_step_agree_with_one_motor_to_rounding() {
+        let r = 0.033;
+        let dv4 = 4.0 * 5e-4 / 0.6;
+        let c = MotorStep::new(&TT, r, 0.286_504_796_860_190_1);
+        let four = c.four_wheels(dv4);
+        for volts in [-7.4, 0.0, 3.7, 7.4] {
+            for speed in [-0.8, -0.01, 0.2, 0.9] {
+                for i0 in [-1.5, 0.0, 0.3, 1.4] {
+                    let mut one = DcMotor { current_a: i0 };
+                    let force = one.step_force(&c, c.drive(volts), speed);
+                    let expected = speed + dv4 * force;
+                    let mut fast = DcMotor { current_a: i0 };
+                    let drive = c.drive(volts);
+                    let v = fast.step_four(&c, &four, drive, four.push(drive), speed);
+                    assert_eq!(fast.current().to_bits(), one.current().to_bits());
+                    assert!(
+                        (v - expected).abs() <= 1e-12,
+                        "{volts} {speed} {i0}: {v} {expected}"
+                    );
                 }
             }
         }

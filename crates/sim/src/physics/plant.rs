@@ -28,7 +28,7 @@ use core::time::Duration;
 
 use roverhat_protocol::command::{CsaGain, Motor};
 
-use crate::physics::motor::{bridge_voltage, DcMotor, MotorParams, MotorStep};
+use crate::physics::motor::{bridge_voltage, DcMotor, FourWheels, MotorParams, MotorStep};
 use crate::physics::sensors::{CurrentSense, Imu, ImuParams, ImuRaw, ImuTruth, Tof, TofParams};
 use crate::physics::trig::SinCosMemo;
 use crate::physics::vehicle::{wrap_angle, Arena, Pose, VehicleParams, GRAVITY};
@@ -231,11 +231,10 @@ struct Derived {
     h: f64,
     /// The motors' step with its constants folded in.
     motor: MotorStep,
+    /// The same for four motors in step, worked into the body's speed.
+    four: FourWheels,
     /// Change of forward speed a step per newton of drive force.
     dv_per_n: f64,
-    /// The same for four times the force (the four motors of a rover
-    /// driving straight): a power of two, so exact.
-    dv4_per_n: f64,
     /// Change of yaw rate a step per newton of difference between sides.
     dw_per_n: f64,
     inv_mass: f64,
@@ -263,6 +262,9 @@ pub struct Plant {
     throttles: [i8; 4],
     /// [`MotorStep::drive`] of each motor's bridge voltage at `throttles`.
     drive: [f64; 4],
+    /// [`FourWheels::push`] of the first motor's drive (the drive of all
+    /// four when they are in step).
+    push: f64,
     /// The throttles and the battery voltage (by its bits) that `drive`
     /// was worked out for; `None` when it must be worked out again.
     drive_for: Option<([i8; 4], u64)>,
@@ -295,8 +297,8 @@ impl Plant {
         let d = Derived {
             h,
             motor: MotorStep::new(m, v.wheel_radius_m, decay),
+            four: MotorStep::new(m, v.wheel_radius_m, decay).four_wheels(4.0 * dv_per_n),
             dv_per_n,
-            dv4_per_n: 4.0 * dv_per_n,
             dw_per_n: h * half_track * inv_yaw,
             inv_mass,
             inv_yaw,
@@ -322,6 +324,7 @@ impl Plant {
             contact: false,
             throttles: [0; 4],
             drive: [0.0; 4],
+            push: 0.0,
             drive_for: None,
             settled: false,
             motors: [DcMotor::new(); 4],
@@ -403,6 +406,7 @@ impl Plant {
         if self.drive_for != key {
             self.throttles = throttles;
             self.drive = throttles.map(|t| motor.drive(bridge_voltage(t, battery)));
+            self.push = self.d.four.push(self.drive[0]);
             self.drive_for = key;
             self.settled = false;
         }
@@ -430,7 +434,7 @@ impl Plant {
             return 0;
         }
         let d = self.d;
-        let drive = self.drive[0];
+        let (drive, push) = (self.drive[0], self.push);
         let mut motor = self.motors[0];
         let mut pose = self.pose;
         // The speed before the last step taken: the acceleration is that
@@ -450,14 +454,9 @@ impl Plant {
             // Both sides at `v0 - w0 * half_track`, which is `v0` itself
             // (`w0` is +0.0, `half_track` finite, `v0` not zero).
             let mut m = motor;
-            let t = m.step_force(&d.motor, drive, v0);
-            // `integrate` sums `0.0 + t + t` a side and `dv_per_n * (fl +
-            // fr)`: `fl + fr` is `4 t` exactly, bar the sign of a zero,
-            // which `v0 + ...` (for a `v0` not zero) does not see, and
-            // `dv_per_n * 4 t` is `dv4_per_n * t` exactly (a power of two).
-            let v = v0 + d.dv4_per_n * t;
-            // The yaw rate `w0 + dw_per_n * (fr - fl)` is `+0.0` for a
-            // finite `t`; for any other, `v` is not finite either.
+            // `integrate`'s step of four motors in step, and its yaw rate
+            // `w0 + 0.0`, `+0.0`.
+            let v = m.step_four(&d.motor, &d.four, drive, push, v0);
             // `coulomb`'s first pass, `coulomb_straight`, with the change
             // of speed of each sign taken once: a yaw rate of +0.0 and a
             // speed of the sign of `v`, finite and smaller.
@@ -532,15 +531,14 @@ impl Plant {
         let side_speed = [v0 - w0 * d.half_track, v0 + w0 * d.half_track];
 
         // Electrical step and drive forces (viscous friction included).
-        let [fl, fr] = if self.uniform_drive(side_speed) {
-            // Four motors with the same inputs (throttle, wheel speed,
-            // current): one computation stands for all four, bit for bit.
+        let (v, w) = if self.uniform_drive(side_speed) {
+            // Four motors with the same inputs (throttle, ground speed,
+            // current): one computation stands for all four, worked into
+            // the speed; the sides pull alike, so the yaw rate stays.
             let mut motor = self.motors[0];
-            let t = motor.step_force(&d.motor, self.drive[0], side_speed[0]);
+            let v = motor.step_four(&d.motor, &d.four, self.drive[0], self.push, side_speed[0]);
             self.motors = [motor; 4];
-            // The sum the loop below makes: left, then right, in motor order.
-            let f = 0.0 + t + t;
-            [f, f]
+            (v, w0 + 0.0)
         } else {
             let mut force = [0.0_f64; 2];
             for ((motor, &drive), side) in self.motors.iter_mut().zip(&self.drive).zip(MOTOR_SIDE) {
@@ -550,10 +548,9 @@ impl Plant {
                 };
                 *f += motor.step_force(&d.motor, drive, s);
             }
-            force
+            let [fl, fr] = force;
+            (v0 + d.dv_per_n * (fl + fr), w0 + d.dw_per_n * (fr - fl))
         };
-        let v = v0 + d.dv_per_n * (fl + fr);
-        let w = w0 + d.dw_per_n * (fr - fl);
 
         let (mut v, mut w) = coulomb(&d, v, w);
 

@@ -84,12 +84,13 @@ fn digest(seed: u64) -> (u64, [u32; 3]) {
 /// taken; seed 3 adds a run on other noise.
 ///
 /// Last taken when two things changed on purpose: the motors' step folds
-/// its constants into multiplications (`MotorStep`: no division a step),
-/// which moves the pose, speed, yaw rate and currents by rounding alone
-/// (over these two minutes at most 7e-15 m, 5e-15 rad and 8e-16 A from
-/// the previous digest's run); and the sensor noise draws its normal
-/// deviates by `rand_distr`'s ziggurat instead of Box-Muller, the same
-/// distribution from other draws, so every noisy sample differs.
+/// its constants into multiplications (`MotorStep`: no division a step;
+/// `FourWheels` for four motors in step), which moves the pose, speed,
+/// yaw rate and currents by rounding alone (over these two minutes at
+/// most 2e-14 m, 2e-14 rad and 2e-14 A from the previous digest's run);
+/// and the sensor noise draws its normal deviates by `rand_distr`'s
+/// ziggurat instead of Box-Muller, the same distribution from other
+/// draws, so every noisy sample differs.
 #[test]
 fn seeded_run_digest_is_unchanged() {
     let (a, seen) = digest(1);
@@ -100,7 +101,7 @@ fn seeded_run_digest_is_unchanged() {
     let (b, _) = digest(3);
     assert_eq!(
         [a, b],
-        [871921462322740443, 12649884298333666523],
+        [3422483153286324533, 11243073011427364769],
         "the twin computes something else than it did: if that is meant, say why and update"
     );
 }
