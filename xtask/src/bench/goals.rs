@@ -263,7 +263,9 @@ const NOTES: [&str; 12] = [
      and pass.",
     "Twin, third step, changing bits on purpose: the motors' step takes its constants \
      folded in once (`MotorStep`: the current's decay and drive, back-EMF, torque over \
-     the wheel radius and viscous drag as multiplications, no division a step); the \
+     the wheel radius and viscous drag as multiplications, no division a step), and four \
+     motors in step are one recurrence of speed and current (`FourWheels`: the new speed \
+     from the old speed and current, so a step is two short chains side by side); the \
      sensor noise draws its normal deviates by `rand_distr`'s ziggurat instead of \
      Box-Muller (a logarithm, a root and a sine a pair); a plant whose last step changed \
      no bit takes none until its throttles, battery or pose change; the example sends a \
@@ -271,12 +273,14 @@ const NOTES: [&str; 12] = [
      (`Twin::drain_uart_output`). `valgrind --tool=callgrind twin_speed 60`: 34.30 \
      million instructions before, 32.09 after the motor step, 27.80 after the ziggurat, \
      26.50 after the buffer, 26.44 with the accumulators' third step, 25.67 after the \
-     settled plant: 0.75 of before. `twin_speed 600`, 15 alternating runs of the two \
-     builds, one session: median 5246x before (4561x to 5993x), 9884x after (6840x to \
-     11654x), 1.88 times; a single run's figure moves by a third with the host's load. \
-     The pose, speed, yaw rate and currents move by rounding alone (over the golden \
-     run's two minutes at most 7e-15 m, 5e-15 rad and 8e-16 A from before), and every \
-     noisy sample is a different draw from the same distribution; the golden digest \
+     settled plant, 25.51 with four motors in step: 0.74 of before. `twin_speed 600`, 21 \
+     alternating runs of the two builds, one session: median 4592x before (3618x to \
+     6188x), 9793x after (6626x to 12405x), 2.13 times. The host runs this machine in \
+     two states for seconds at a time, which puts a run near 7000x or near 12000x, so \
+     the section's median says which state its runs met. The pose, speed, yaw rate and \
+     currents move by rounding alone (over the golden run's two minutes at most 2e-14 \
+     of a metre, radian or ampere from before), and every noisy sample is a different \
+     draw from the same distribution; the golden digest \
      (`crates/sim/tests/it/golden.rs`) was retaken with that said beside it, and \
      `straight_steps_change_no_bit` still holds the straight loop to the general step \
      bit for bit.",
