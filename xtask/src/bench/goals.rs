@@ -323,8 +323,8 @@ const NOTES: [&str; 12] = [
      its CPU is system time (the table's row under its CPU: the write to the pty, the \
      blocking wait with its two context switches, the read). A client that blocks for \
      its answer pays that whatever it does around it, and one that polls without \
-     blocking spends the whole round trip on a CPU; where that system time alone comes \
-     near a fifth of pyserial's whole CPU, as in this run, the goal of 0.2 is out of \
+     blocking spends the whole round trip on a CPU; where that system time alone is a \
+     fifth of pyserial's whole CPU or more, as in this run, the goal of 0.2 is out of \
      reach of a blocking client.",
     "UART gap that is left, per round trip over the 66-byte wire time (untraced, the \
      figures above): the unpaced median round trip (two pty hops, the serve loop, the \
