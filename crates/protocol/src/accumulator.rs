@@ -183,6 +183,12 @@ const ROOM: usize = 4;
 /// The preamble as a little-endian `u32`: its first byte the lowest.
 const PREAMBLE_LE: u32 = u32::from_le_bytes(PREAMBLE);
 
+/// A one in every byte of a word.
+const ONES: u64 = 0x0101_0101_0101_0101;
+/// The preamble's last byte (`DE`) in every byte of a word: a word XORed
+/// with it has a zero byte where the word has a `DE`.
+const LAST_EVERYWHERE: u64 = ONES * PREAMBLE[3] as u64;
+
 /// Where a preamble lies in the eight bytes `window` then `word` (each
 /// little-endian, so the first byte lowest), starting at byte 1 to 4 of
 /// them: so ending in `word`. As the preamble does not overlap itself, at
@@ -610,7 +616,6 @@ impl<const N: usize> Accumulator<N> {
     /// it holds such a byte.
     #[inline(never)]
     fn extend_long(&mut self, chunk: &[u8]) {
-        const ONES: u64 = 0x0101_0101_0101_0101;
         const HIGHS: u64 = 0x8080_8080_8080_8080;
         let base = self.off + self.len;
         let Some(dst) = self
@@ -620,7 +625,7 @@ impl<const N: usize> Accumulator<N> {
         else {
             return; // unreachable: `off <= (ROOM - 1) * N` and `len + chunk.len() <= N`
         };
-        let needle = ONES * u64::from(PREAMBLE[3]);
+        let needle = LAST_EVERYWHERE;
         let (mut xor, mut found) = (0u64, 0u64);
         // A byte of `t` is zero where `w` holds the needle; this sets a
         // high bit then (and sets none when no byte is zero).
@@ -671,7 +676,6 @@ impl<const N: usize> Accumulator<N> {
     /// frames' bodies hold no `DE`, and their path stays short without it.
     #[inline(never)]
     fn note_preambles(&mut self, base: usize, chunk: &[u8]) {
-        const ONES: u64 = 0x0101_0101_0101_0101;
         const LOWS: u64 = 0x7F7F_7F7F_7F7F_7F7F;
         let xor_at = self.xor_at.as_flattened_mut();
         let (mut run, mut starts, mut before) = (self.run, self.starts, self.window);
@@ -680,7 +684,7 @@ impl<const N: usize> Accumulator<N> {
         let mut scan = |w: u64| {
             // High bit of each byte of `w` that is `DE` (exactly: no
             // borrow runs from one byte into the next).
-            let t = w ^ (ONES * u64::from(PREAMBLE[3]));
+            let t = w ^ LAST_EVERYWHERE;
             let mut ends = !(((t & LOWS) + LOWS) | t | LOWS);
             // Byte `i` of `p`: the XOR of the word's bytes through `i`.
             let mut p = w ^ (w << 8);

@@ -60,7 +60,7 @@ impl StreamLink {
                 .saturating_sub(u32::try_from(answers).unwrap_or(u32::MAX));
         }
         let mut clean = true;
-        let before = self.acc.stats();
+        let skipped_before = self.acc.stats().skipped;
         let frame = CommandFrame::new(id, *mailbox).to_bytes();
         self.transport.write_all(&frame).map_err(io)?;
         self.unanswered = self.unanswered.saturating_add(1);
@@ -88,12 +88,12 @@ impl StreamLink {
                         if frame.command_id == id {
                             // Whatever follows the answer is not ours.
                             stats.stale_bytes += r.len() as u64;
-                            let now = self.acc.stats();
+                            // A bad checksum came as `Dropped`; bytes
+                            // skipped before a preamble come as no event.
                             self.quiet = clean
                                 && self.unanswered == 0
                                 && r.is_empty()
-                                && now.skipped == before.skipped
-                                && now.crc_errors == before.crc_errors;
+                                && self.acc.stats().skipped == skipped_before;
                             self.sync_stats(stats);
                             return Ok(Some(Answer {
                                 code: frame.code,

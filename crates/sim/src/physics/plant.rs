@@ -294,10 +294,11 @@ impl Plant {
         let half_track = v.track_m / 2.0;
         let decay = (-h * m.resistance_ohm / m.inductance_h).exp();
         let dv_per_n = h * inv_mass;
+        let motor = MotorStep::new(m, v.wheel_radius_m, decay);
         let d = Derived {
             h,
-            motor: MotorStep::new(m, v.wheel_radius_m, decay),
-            four: MotorStep::new(m, v.wheel_radius_m, decay).four_wheels(4.0 * dv_per_n),
+            motor,
+            four: motor.four_wheels(4.0 * dv_per_n),
             dv_per_n,
             dw_per_n: h * half_track * inv_yaw,
             inv_mass,
@@ -654,9 +655,9 @@ impl Plant {
         if !(volts.is_finite() && (min..=max).contains(&volts)) {
             return Err(PlantError::BadBattery { volts, min, max });
         }
+        // The next run works the drive out again: its key holds the
+        // battery voltage.
         self.cfg.battery_v = volts;
-        self.drive_for = None;
-        self.settled = false;
         Ok(())
     }
 
