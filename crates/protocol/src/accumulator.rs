@@ -645,8 +645,11 @@ impl<const N: usize> Accumulator<N> {
             let at = chunk.len() - 8;
             let last = chunk.get(at..).and_then(|l| <[u8; 8]>::try_from(l).ok());
             let last = last.unwrap_or([0; 8]);
-            if let Some(d) = dst.get_mut(at..) {
-                d.copy_from_slice(&last);
+            if let Some(d) = dst
+                .get_mut(at..)
+                .and_then(|d| <&mut [u8; 8]>::try_from(d).ok())
+            {
+                *d = last;
             }
             take(u64::from_le_bytes(last) >> (8 * (8 - new)));
         }

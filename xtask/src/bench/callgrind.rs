@@ -61,6 +61,10 @@ const ACCUMULATOR: Example = Example {
             "`CommandAccumulator`, `EF BE AD DE` repeated: a rejected candidate every 4 bytes (D3)",
         ),
         (
+            "near_valid_command",
+            "`CommandAccumulator`, a false candidate overlapped by a real frame that starts inside it (D3)",
+        ),
+        (
             "valid_command",
             "`CommandAccumulator`, valid frames back to back",
         ),
@@ -68,6 +72,10 @@ const ACCUMULATOR: Example = Example {
         (
             "preambles_response",
             "`ResponseAccumulator`, `EF BE AD DE` repeated",
+        ),
+        (
+            "near_valid_response",
+            "`ResponseAccumulator`, a false candidate overlapped by a real frame",
         ),
         (
             "valid_response",
@@ -87,9 +95,11 @@ impl Figures {
             .map(|r| r.per_op(self.n))
     }
 
-    /// Of each accumulator, noise's instructions over back-to-back
-    /// preambles': the throughput ratio the machine's load cannot touch.
-    pub fn accumulator_ratios(&self) -> Vec<(&'static str, f64)> {
+    /// Of each accumulator, noise's instructions over those of its
+    /// costliest adversarial input (back-to-back preambles or near-valid
+    /// candidates, whichever were measured): the throughput ratio the
+    /// machine's load cannot touch, and that input.
+    pub fn accumulator_ratios(&self) -> Vec<(&'static str, f64, &'static str)> {
         [
             ("command", "CommandAccumulator"),
             ("response", "ResponseAccumulator"),
@@ -97,8 +107,14 @@ impl Figures {
         .into_iter()
         .filter_map(|(acc, name)| {
             let noise = self.per_op(ACCUMULATOR.name, &format!("noise_{acc}"))?;
-            let pre = self.per_op(ACCUMULATOR.name, &format!("preambles_{acc}"))?;
-            (pre > 0.0).then(|| (name, noise / pre))
+            let (kind, worst) = ["preambles", "near_valid"]
+                .into_iter()
+                .filter_map(|kind| {
+                    let ir = self.per_op(ACCUMULATOR.name, &format!("{kind}_{acc}"))?;
+                    Some((kind, ir))
+                })
+                .max_by(|a, b| a.1.total_cmp(&b.1))?;
+            (worst > 0.0).then(|| (name, noise / worst, kind))
         })
         .collect()
     }
@@ -115,7 +131,11 @@ fn inputs(quick: bool, ex: &Example) -> Vec<&'static str> {
     let keep: &[&str] = if ex.name == DECODE.name {
         &["set_all_finite"]
     } else if ex.name == ACCUMULATOR.name {
-        &["noise_response", "preambles_response"]
+        &[
+            "noise_response",
+            "preambles_response",
+            "near_valid_response",
+        ]
     } else {
         &["set_motor1"]
     };

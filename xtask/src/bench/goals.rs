@@ -134,10 +134,10 @@ pub fn render(r: &Report) -> String {
     };
 
     if let Some(cg) = measured(r.callgrind.as_ref()) {
-        for (acc, ratio) in cg.accumulator_ratios() {
+        for (acc, ratio, kind) in cg.accumulator_ratios() {
             t.row([
                 format!("the same by instructions (callgrind), `{acc}`"),
-                f(ratio, 2),
+                format!("{} (`{kind}`)", f(ratio, 2)),
                 format!(">= {ACCUMULATOR_GOAL}"),
                 verdict(ratio >= ACCUMULATOR_GOAL).to_string(),
             ]);
