@@ -65,6 +65,27 @@ pub fn render(r: &Report) -> String {
                 ]);
             }
         }
+        for (floor, what) in [
+            (
+                Client::Floor,
+                "the floor: write, poll, read and nothing else (`floor_ping`)",
+            ),
+            (
+                Client::FloorVmin,
+                "the floor without a timeout (`floor_ping --wait vmin`)",
+            ),
+        ] {
+            if let (Some(a), Some(b)) = (cpu(floor), cpu(Client::Pyserial)) {
+                if b > 0.0 {
+                    t.row([
+                        format!("{what}, of pyserial's"),
+                        format!("{} µs: {}", f(a, 1), f(a / b, 2)),
+                        "(what any blocking client pays on this port)".to_string(),
+                        String::new(),
+                    ]);
+                }
+            }
+        }
     }
 
     if let Some(sys) = measured(r.syscalls.as_ref()) {
@@ -191,7 +212,7 @@ pub fn render(r: &Report) -> String {
 
 /// What each change bought, as measured when it was made (before and after
 /// in one session, the command given).
-const NOTES: [&str; 12] = [
+const NOTES: [&str; 13] = [
     "Accumulators: a rejected candidate is not rescanned. Where each preamble ends \
      inside a candidate (a bit per offset) and the running XOR there are noted as the \
      bytes arrive, so the next candidate is found by `trailing_zeros` and checked by one \
@@ -319,13 +340,28 @@ const NOTES: [&str; 12] = [
      builds alternating, 3 rounds, same session: unpaced CPU per command 18.5 to 15.1 \
      µs (pyserial 41.3 µs), median round trip 51 to 44 µs; paced median round trip \
      5.766 to 5.758 ms, 0 of 3000 answers lost on either link.",
-    "Unpaced, the SDK now makes the fewest calls a request/response needs, and most of \
-     its CPU is system time (the table's row under its CPU: the write to the pty, the \
-     blocking wait with its two context switches, the read). A client that blocks for \
-     its answer pays that whatever it does around it, and one that polls without \
-     blocking spends the whole round trip on a CPU; where that system time alone is a \
-     fifth of pyserial's whole CPU or more, as in this run, the goal of 0.2 is out of \
-     reach of a blocking client.",
+    "Unpaced, the SDK makes the fewest calls a request/response needs, and most of its \
+     CPU is system time: the write to the pty, the blocking wait with its two context \
+     switches, the read. The floor rows measure that cost directly: `floor_ping` (an \
+     example of `roverhat-sim`) makes those three calls on the raw descriptor and nothing \
+     else, and without a timeout (`--wait vmin`, a `read` that blocks until the 39 bytes \
+     are there) two. A client that blocks for its answer pays the floor whatever it does \
+     around it, and one that polls without blocking spends the whole round trip on a \
+     CPU. `perf record` of the SDK's unpaced run puts a quarter of its samples in \
+     `queue_work_on` (the pty write handing the bytes to the kernel's worker thread) and \
+     a sixth in `finish_task_switch` (the wait's context switches). Where the floor is \
+     over a fifth of pyserial's CPU, as in this run, the goal of 0.2 is out of reach of \
+     any blocking client on this port; the SDK's distance from the floor is what the \
+     code controls.",
+    "P8 (`docs/decisions.md`): x86-64 builds keep every jump inside a 32-byte block \
+     (LLVM's `-x86-branches-within-32B-boundaries`, in `.cargo/config.toml`), so a hot \
+     loop's speed no longer follows where the linker puts it. Divan, 1 MiB, one session, \
+     the same source built both ways (command / response): noise 571 / 891 MB/s in one \
+     build and 909 / 579 in the next without it, 758 / 758 with it; near-valid 494 / 594 \
+     MB/s (0.65 / 0.79 of noise), preambles 668 / 687 (0.88 / 0.91). `twin_speed 600`, 25 \
+     alternating runs of each: median 7362x without, 8821x with (the host's two states \
+     make either figure move by half). Instructions a byte grow by the padding: noise \
+     11.1 to 12.1. The firmware images (Cortex-M) are built as before.",
     "UART gap that is left, per round trip over the 66-byte wire time (untraced, the \
      figures above): the unpaced median round trip (two pty hops, the serve loop, the \
      firmware, the client's wake-up) is what a paced command adds to its wire time, \

@@ -14,7 +14,10 @@ pub fn render(set: &Set) -> String {
         "The same twin without `--baud`: bytes cross the pseudo-terminal at once, so a \
          round trip is what the host adds (two pty hops, the twin's serve loop, the \
          firmware core, the client). {} round(s) of {} NOPs a client, the clients taking \
-         turns (a round lasts under a second, so the figures pool the rounds):",
+         turns (a round lasts under a second, so the figures pool the rounds). The floor \
+         client makes a request/response's system calls and nothing else: its CPU is what \
+         any blocking client pays on this port, and without a timeout (`vmin`) what the \
+         kernel's least is:",
         set.rounds, set.count
     ));
     s.push_str(&md::commands(&set.commands()));
@@ -28,7 +31,12 @@ pub fn render(set: &Set) -> String {
         "client CPU per command, µs",
         "twin CPU per command, µs",
     ]);
-    for c in [Client::Sdk, Client::Pyserial] {
+    for c in [
+        Client::Sdk,
+        Client::Pyserial,
+        Client::Floor,
+        Client::FloorVmin,
+    ] {
         match set.stats(c) {
             Some(st) => t.row([
                 c.label().to_string(),

@@ -3,7 +3,10 @@
 //!
 //! - `sdk`: `rover --port PTY ping --count N --json` (the roverhat SDK);
 //! - `pyserial`: `bench/pyserial_ping.py` (plain pyserial) in a venv made
-//!   from `bench/requirements.txt`.
+//!   from `bench/requirements.txt`;
+//! - unpaced only, the floor: `floor_ping` (an example of `roverhat-sim`),
+//!   the system calls of a request/response and nothing else, waiting in
+//!   `poll` and, as a measure only, blocked in `read` without a timeout.
 //!
 //! One set per link setting, shared by the sections that report it: start
 //! the twin, one 1-command run of each client (its start-up CPU), then the
@@ -28,6 +31,8 @@ pub const REQUIREMENTS: &str = "bench/requirements.txt";
 pub const PEER: &str = "bench/pyserial_ping.py";
 /// The client on the `roverhat` Python package.
 pub const PYTHON: &str = "bench/python_ping.py";
+/// The floor client, an example of `roverhat-sim`.
+pub const FLOOR: &str = "floor_ping";
 
 /// A link setting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -48,6 +53,11 @@ pub enum Client {
     Pyserial,
     /// `bench/python_ping.py` (the `roverhat` Python package).
     Python,
+    /// `floor_ping`: write, `poll`, read, nothing else.
+    Floor,
+    /// `floor_ping --wait vmin`: write, a `read` that blocks until the
+    /// whole answer is there (no timeout: a measure, not a client).
+    FloorVmin,
 }
 
 impl Client {
@@ -57,6 +67,8 @@ impl Client {
             Client::Sdk => "SDK (`rover ping`)",
             Client::Pyserial => "pyserial",
             Client::Python => "roverhat (Python)",
+            Client::Floor => "floor (`floor_ping`: write, poll, read)",
+            Client::FloorVmin => "floor, no timeout (`floor_ping --wait vmin`)",
         }
     }
 }
@@ -246,7 +258,7 @@ impl Set {
             .map(|b| format!("--baud {b} "))
             .unwrap_or_default();
         let n = self.count;
-        vec![
+        let mut v: Vec<String> = vec![
             "cargo build --release -p roverhat-cli".into(),
             format!("python3 -m venv venv && venv/bin/pip install -r {REQUIREMENTS}"),
             format!(
@@ -254,8 +266,19 @@ impl Set {
             ),
             format!("time {SHOWN_ROVER} --port /tmp/rover-pty ping --count {n} --json   # user + sys: the client's CPU"),
             format!("time venv/bin/python {PEER} /tmp/rover-pty --count {n}"),
-            "kill %1".into(),
-        ]
+        ];
+        if self.runs.iter().any(|r| r.client == Client::Floor) {
+            v.push(format!(
+                "cargo build --release -p roverhat-sim --example {FLOOR}"
+            ));
+            for wait in ["poll", "vmin"] {
+                v.push(format!(
+                    "time target/release/examples/{FLOOR} /tmp/rover-pty --count {n} --wait {wait}"
+                ));
+            }
+        }
+        v.push("kill %1".into());
+        v
     }
 
     /// Every run as a table, with what its columns mean.
@@ -426,6 +449,27 @@ pub(super) fn rover(ctx: &mut Ctx) -> Result<PathBuf> {
     Ok(r)
 }
 
+/// The floor client's binary (built by [`floor`]).
+pub(super) fn floor_bin() -> PathBuf {
+    util::target_dir().join("release/examples").join(FLOOR)
+}
+
+/// Builds the floor client.
+pub(super) fn floor() -> Result<()> {
+    proc::run(
+        util::cargo().args([
+            "build",
+            "-q",
+            "--release",
+            "-p",
+            "roverhat-sim",
+            "--example",
+            FLOOR,
+        ]),
+        Duration::from_secs(20 * 60),
+    )
+}
+
 pub(super) fn venv_python() -> PathBuf {
     util::target_dir().join("bench-venv/bin/python")
 }
@@ -501,6 +545,16 @@ fn client_run(twin: &mut Twin, rover: &Path, client: Client, round: u32, n: u32)
                 .args(["ping", "--count", &n.to_string(), "--json"]);
             c
         }
+        Client::Floor | Client::FloorVmin => {
+            let mut c = Command::new(floor_bin());
+            c.arg(&twin.pty).args(["--count", &n.to_string(), "--wait"]);
+            c.arg(if client == Client::Floor {
+                "poll"
+            } else {
+                "vmin"
+            });
+            c
+        }
         Client::Pyserial | Client::Python => {
             let script = if client == Client::Python {
                 PYTHON
@@ -523,7 +577,8 @@ fn client_run(twin: &mut Twin, rover: &Path, client: Client, round: u32, n: u32)
     let (u1, s1) = proc::children_cpu();
     let (twin1, pre1) = (twin.cpu_s(), twin.preempted());
     let parsed = match client {
-        Client::Sdk => parse_sdk(&c.stdout),
+        // The floor prints `rover ping --json`'s fields.
+        Client::Sdk | Client::Floor | Client::FloorVmin => parse_sdk(&c.stdout),
         Client::Pyserial | Client::Python => parse_pyserial(&c.stdout),
     };
     let p = match parsed {
@@ -578,6 +633,10 @@ pub fn measure(ctx: &mut Ctx, setting: Setting) -> Result<Measured<Set>> {
     let mut clients = vec![Client::Sdk];
     if peer.is_some() {
         clients.push(Client::Pyserial);
+    }
+    if setting == Setting::Unpaced {
+        floor()?;
+        clients.extend([Client::Floor, Client::FloorVmin]);
     }
     let runs = rounds_of(ctx, &rover, baud, name, &clients, count, rounds)?;
     Ok(Measured::Measured(Set {

@@ -94,6 +94,16 @@ fn traced(
                 "--json",
             ]);
         }
+        Client::Floor | Client::FloorVmin => {
+            cmd.arg(link::floor_bin())
+                .arg(&twin.pty)
+                .args(["--count", &n.to_string(), "--wait"])
+                .arg(if client == Client::Floor {
+                    "poll"
+                } else {
+                    "vmin"
+                });
+        }
         Client::Pyserial | Client::Python => {
             cmd.arg(link::venv_python())
                 .arg(link::PEER)
@@ -104,8 +114,8 @@ fn traced(
     let limit = Duration::from_secs(60) + Duration::from_millis(100) * n;
     let c = super::proc::capture(&mut cmd, limit)?;
     let answered = match client {
-        Client::Sdk => link::parse_sdk(&c.stdout),
-        _ => link::parse_pyserial(&c.stdout),
+        Client::Sdk | Client::Floor | Client::FloorVmin => link::parse_sdk(&c.stdout),
+        Client::Pyserial | Client::Python => link::parse_pyserial(&c.stdout),
     }
     .map(|p| p.answered)
     .with_context(|| {
@@ -161,8 +171,14 @@ pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
         (Some(super::wire::BAUD), n_paced, "syscalls-paced"),
         (None, n_unpaced, "syscalls-unpaced"),
     ] {
+        let mut these = clients.clone();
+        if baud.is_none() {
+            // The floor beside them: the calls a request/response needs.
+            link::floor()?;
+            these.extend([Client::Floor, Client::FloorVmin]);
+        }
         let twin = Twin::start(&rover, baud, &ctx.work, name)?;
-        for &c in &clients {
+        for &c in &these {
             eprintln!("bench: {name}: {c:?} under strace, {n} commands");
             let out = ctx.work.join(format!("{name}-{c:?}.strace"));
             let (one, _) = traced(&twin, &rover, c, 1, &out)?;
@@ -198,6 +214,7 @@ pub fn render(fig: &Figures) -> String {
     s.push_str(&md::commands(&[
         "strace -f -c -o sdk.strace \"${CARGO_TARGET_DIR:-target}\"/release/rover --port /tmp/rover-pty ping --count 500 --json",
         "strace -f -c -o py.strace venv/bin/python bench/pyserial_ping.py /tmp/rover-pty --count 500",
+        "strace -f -c -o floor.strace \"${CARGO_TARGET_DIR:-target}\"/release/examples/floor_ping /tmp/rover-pty --count 3000   # unpaced",
     ]));
     let mut t = Table::new(&[
         "client",

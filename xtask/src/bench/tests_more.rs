@@ -247,3 +247,33 @@ fn figures_of_an_older_run_still_read() {
     let r: Report = serde_json::from_value(v).unwrap();
     assert!(r.network.is_none() && r.fleet.is_none() && r.python.is_none());
 }
+
+#[test]
+fn the_floor_clients_show_beside_the_sdk_unpaced() {
+    let mut r = report();
+    let Some(Measured::Measured(set)) = r.unpaced.as_mut() else {
+        panic!("the fixed report has an unpaced set");
+    };
+    for c in [Client::Floor, Client::FloorVmin] {
+        set.runs.push(run(c, 0, 1, 0.006, 5.8, 0.002));
+        set.runs.push(run(c, 1, 1001, 5.8, 5.81, 0.162));
+        set.runs.push(run(c, 2, 1001, 6.0, 5.82, 0.162));
+    }
+    let md = render(&r);
+    // (0.324 - 2 * 0.002) s over 2000 commands: 160 µs, against pyserial's 400.
+    has(
+        &md,
+        "| the floor: write, poll, read and nothing else (`floor_ping`), of pyserial's | 160.0 µs: 0.40 |",
+    );
+    has(
+        &md,
+        "| the floor without a timeout (`floor_ping --wait vmin`), of pyserial's | 160.0 µs: 0.40 |",
+    );
+    has(&md, "| floor (`floor_ping`: write, poll, read) |");
+    has(
+        &md,
+        "time target/release/examples/floor_ping /tmp/rover-pty --count 10000 --wait vmin\n",
+    );
+    // Paced, the floor did not run and has no row of its own.
+    assert_eq!(md.matches("| the floor").count(), 2, "{md}");
+}

@@ -54,7 +54,7 @@ pub fn render(set: &Set) -> String {
         let frac = st.rate / limit;
         let goal = match c {
             Client::Sdk => format!("at least {GOAL}: {}", md::verdict(frac >= GOAL)),
-            Client::Pyserial | Client::Python => String::new(),
+            _ => String::new(),
         };
         t.row([
             c.label().to_string(),

@@ -13,6 +13,7 @@
 mod common;
 
 mod determinism;
+mod floor_ping;
 mod golden;
 #[cfg(feature = "hci")]
 mod hci_reset;
