@@ -22,86 +22,19 @@ use std::hint::black_box;
 use std::process::ExitCode;
 
 use roverhat_protocol::accumulator::{CommandAccumulator, Feed, ResponseAccumulator};
-use roverhat_protocol::command::{Command, Throttle};
-use roverhat_protocol::crc::xor8;
-use roverhat_protocol::frame::{CommandFrame, ResponseFrame, SensorBlock, PREAMBLE};
-use roverhat_protocol::{CommandId, ResponseCode};
+
+#[path = "../benches/inputs/mod.rs"]
+mod inputs;
 
 const LEN: usize = 1024;
 
-/// The divan benchmark's splitmix64 generator and seed.
-struct Rng(u64);
-
-impl Rng {
-    fn new() -> Self {
-        Rng(0x5EED_0FBE_ADDE)
-    }
-
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-}
-
-/// The same stream as the divan benchmark's noise.
-fn noise() -> Vec<u8> {
-    let mut rng = Rng::new();
-    (0..LEN).map(|_| rng.next() as u8).collect()
-}
-
-/// A false candidate (the preamble and `k` body bytes below `0x80`, so
-/// none starts a preamble, `k` short of a frame's body) followed by
-/// `frame`, which thus starts inside it; a candidate whose checksum
-/// happens to be right is spoiled, as in the divan benchmark.
-fn near_valid(frame: &[u8]) -> Vec<u8> {
-    let n = frame.len();
-    let mut rng = Rng::new();
-    let mut out = Vec::with_capacity(LEN + 2 * n);
-    while out.len() < LEN {
-        let k = (rng.next() % (n as u64 - 4)) as usize;
-        let mut candidate = PREAMBLE.to_vec();
-        candidate.extend((0..k).map(|_| rng.next() as u8 & 0x7F));
-        candidate.extend_from_slice(frame);
-        let body = candidate.get(4..n - 1).unwrap_or_default();
-        if candidate.get(n - 1) == Some(&xor8(body)) {
-            if k == 0 {
-                continue;
-            }
-            if let Some(b) = candidate.get_mut(4) {
-                *b ^= 0x01;
-            }
-        }
-        out.extend(candidate);
-    }
-    out.truncate(LEN);
-    out
-}
-
+/// The input `kind` of 1 KiB, made as the divan benchmark makes it.
 fn input(kind: &str, response: bool) -> Option<Vec<u8>> {
-    let frame = if response {
-        ResponseFrame::new(
-            CommandId::Nop,
-            ResponseCode::Success,
-            SensorBlock::default(),
-        )
-        .to_bytes()
-        .to_vec()
+    if response {
+        inputs::input::<ResponseAccumulator>(kind, LEN)
     } else {
-        CommandFrame::from(Command::SetMotor1(Throttle::saturating(42)))
-            .to_bytes()
-            .to_vec()
-    };
-    let v: Vec<u8> = match kind {
-        "noise" => noise(),
-        "preambles" => PREAMBLE.iter().copied().cycle().take(LEN).collect(),
-        "near_valid" => near_valid(&frame),
-        "valid" => frame.iter().copied().cycle().take(LEN).collect(),
-        _ => return None,
-    };
-    Some(v)
+        inputs::input::<CommandAccumulator>(kind, LEN)
+    }
 }
 
 macro_rules! drain {

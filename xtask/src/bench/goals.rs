@@ -139,9 +139,14 @@ pub fn render(r: &Report) -> String {
         ]),
     };
 
-    match measured(r.accumulators.as_ref()).and_then(accumulators::Figures::slowest) {
+    let acc_fig = measured(r.accumulators.as_ref());
+    let from = match acc_fig.and_then(|a| a.rounds.as_ref()) {
+        Some(_) => ", interleaved rounds",
+        None => "",
+    };
+    match acc_fig.and_then(accumulators::Figures::slowest) {
         Some((ratio, kind, acc)) => t.row([
-            "accumulator, slowest input against noise (1 MiB)".to_string(),
+            format!("accumulator, slowest input against noise (1 MiB{from})"),
             format!("{} (`{kind}`, `{acc}`)", f(ratio, 2)),
             format!(">= {ACCUMULATOR_GOAL}"),
             verdict(ratio >= ACCUMULATOR_GOAL).to_string(),
@@ -212,7 +217,7 @@ pub fn render(r: &Report) -> String {
 
 /// What each change bought, as measured when it was made (before and after
 /// in one session, the command given).
-const NOTES: [&str; 13] = [
+const NOTES: [&str; 14] = [
     "Accumulators: a rejected candidate is not rescanned. Where each preamble ends \
      inside a candidate (a bit per offset) and the running XOR there are noted as the \
      bytes arrive, so the next candidate is found by `trailing_zeros` and checked by one \
@@ -362,6 +367,18 @@ const NOTES: [&str; 13] = [
      alternating runs of each: median 7362x without, 8821x with (the host's two states \
      make either figure move by half). Instructions a byte grow by the padding: noise \
      11.1 to 12.1. The firmware images (Cortex-M) are built as before.",
+    "Accumulator ratios from interleaved rounds (`accumulator_rounds`, an example of \
+     `roverhat-protocol`, on the inputs the divan benchmark feeds, now shared in \
+     `crates/protocol/benches/inputs/mod.rs`): divan times one input after another, and \
+     in one full run the machine's slow state set in between them, so noise read 754 \
+     MB/s and back-to-back preambles 348 (0.46), while their fastest samples were 765 \
+     and 592. Timed in rounds, every input once a round in a shifting order, two runs \
+     of 101 rounds, one in the slow state throughout (noise 389 MB/s) and one in the \
+     fast (745 MB/s), gave `CommandAccumulator` near-valid at 0.61 and 0.65 of noise \
+     and `ResponseAccumulator` preambles at 0.78 and 0.77; 1 MiB over 64 KiB stayed \
+     within 3 % for every input in both. The instruction counts now include the \
+     near-valid input: 16.5 instructions a byte against noise's 12.1 for the command \
+     accumulator, its costliest.",
     "UART gap that is left, per round trip over the 66-byte wire time (untraced, the \
      figures above): the unpaced median round trip (two pty hops, the serve loop, the \
      firmware, the client's wake-up) is what a paced command adds to its wire time, \

@@ -67,9 +67,12 @@ pub fn report() -> Report {
             uncommitted: vec![],
         },
         accumulators: Some(Measured::Measured(accumulators::Figures {
-            samples: 200,
-            rows: acc_rows,
-            raw: "accumulators   fastest │ ...".into(),
+            divan: divan::Figures {
+                samples: 200,
+                rows: acc_rows,
+                raw: "accumulators   fastest │ ...".into(),
+            },
+            rounds: None,
         })),
         firmware_core: Some(Measured::Measured(firmware_core::Figures {
             samples: 200,

@@ -277,3 +277,79 @@ fn the_floor_clients_show_beside_the_sdk_unpaced() {
     // Paced, the floor did not run and has no row of its own.
     assert_eq!(md.matches("| the floor").count(), 2, "{md}");
 }
+
+/// Rounds where noise takes 1000 ns a MiB and `near_valid` of the
+/// command accumulator twice that, but for one round where the machine
+/// was slow for both (the ratio holds) and one where only `near_valid`
+/// was (an outlier the median leaves out).
+fn rounds() -> accumulators::Rounds {
+    let series = |acc: &str, input: &str, bytes: u64, ns: Vec<u64>| accumulators::Series {
+        accumulator: acc.into(),
+        input: input.into(),
+        bytes,
+        frames: 0,
+        drops: 0,
+        ns,
+    };
+    let mut all = Vec::new();
+    for acc in accumulators::ACCUMULATORS {
+        for (_, _, kind) in accumulators::KINDS {
+            let (small, big) = if acc == "CommandAccumulator" && kind == "near_valid" {
+                (vec![125, 250, 125], vec![2000, 4000, 6000])
+            } else {
+                (vec![62, 125, 62], vec![1000, 2000, 1000])
+            };
+            all.push(series(acc, kind, accumulators::SMALL, small));
+            all.push(series(acc, kind, accumulators::BIG, big));
+        }
+    }
+    accumulators::Rounds {
+        rounds: 3,
+        series: all,
+    }
+}
+
+#[test]
+fn accumulator_ratios_come_from_the_rounds_pairwise() {
+    let r = rounds();
+    // Per round 1000/2000, 2000/4000, 1000/6000: the median is 0.5.
+    assert_eq!(r.ratio("near_valid", "CommandAccumulator"), Some(0.5));
+    assert_eq!(r.ratio("preambles", "ResponseAccumulator"), Some(1.0));
+    // 1 MiB over 64 KiB: (250/65536) / (4000/1048576) = 1.0 in round 2.
+    let x = r.scaling("near_valid", "CommandAccumulator").unwrap();
+    assert!((x - 1.0).abs() < 1e-12, "{x}");
+    let mut report = report();
+    let Some(Measured::Measured(acc)) = report.accumulators.as_mut() else {
+        panic!("the fixed report has accumulator figures");
+    };
+    acc.rounds = Some(r);
+    let (ratio, kind, name) = acc.slowest().unwrap();
+    assert_eq!(
+        (ratio, kind, name),
+        (0.5, "near_valid_overlapped", "CommandAccumulator")
+    );
+    let md = render(&report);
+    has(&md, "### Interleaved rounds");
+    has(&md, "--example accumulator_rounds -- 3\n");
+    has(
+        &md,
+        "| accumulator, slowest input against noise (1 MiB, interleaved rounds) | 0.50 (`near_valid_overlapped`, `CommandAccumulator`) | >= 0.5 | met |",
+    );
+    has(
+        &md,
+        "| `CommandAccumulator` | `near_valid` | 524288 | 262144 | 1.00 | 0.50 |",
+    );
+}
+
+#[test]
+fn accumulator_figures_without_rounds_still_load() {
+    let old = r#"{"samples":200,"rows":[],"raw":"x"}"#;
+    let fig: accumulators::Figures = serde_json::from_str(old).unwrap();
+    assert_eq!((fig.divan.samples, fig.rounds), (200, None));
+    let text = accumulators::parse_rounds(
+        r#"{"rounds":1,"series":[{"accumulator":"CommandAccumulator","input":"noise","bytes":65536,"frames":0,"drops":0,"ns":[5]}]}"#,
+    )
+    .unwrap();
+    assert_eq!(text.series[0].ns, [5]);
+    assert!(accumulators::parse_rounds("no figures").is_err());
+}

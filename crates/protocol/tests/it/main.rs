@@ -9,6 +9,7 @@
     clippy::indexing_slicing
 )]
 
+mod bench_inputs;
 mod d3_previous;
 mod doc_frames;
 mod prop;
