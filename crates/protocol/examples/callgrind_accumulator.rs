@@ -21,10 +21,12 @@
 use std::hint::black_box;
 use std::process::ExitCode;
 
-use roverhat_protocol::accumulator::{CommandAccumulator, Feed, ResponseAccumulator};
+use roverhat_protocol::accumulator::{CommandAccumulator, ResponseAccumulator};
 
 #[path = "../benches/inputs/mod.rs"]
 mod inputs;
+
+use inputs::Kind;
 
 const LEN: usize = 1024;
 
@@ -35,29 +37,6 @@ fn input(kind: &str, response: bool) -> Option<Vec<u8>> {
     } else {
         inputs::input::<CommandAccumulator>(kind, LEN)
     }
-}
-
-macro_rules! drain {
-    ($acc:expr, $input:expr) => {{
-        let mut acc = $acc;
-        let mut rest: &[u8] = $input;
-        let mut events = 0u64;
-        loop {
-            rest = match acc.feed(rest) {
-                Feed::Consumed => break,
-                Feed::Frame { frame, rest } => {
-                    black_box(&frame);
-                    events += 1;
-                    rest
-                }
-                Feed::Dropped { rest, .. } => {
-                    events += 1;
-                    rest
-                }
-            };
-        }
-        events
-    }};
 }
 
 fn main() -> ExitCode {
@@ -78,13 +57,16 @@ fn main() -> ExitCode {
         eprintln!("{usage}");
         return ExitCode::from(2);
     };
+    // A fresh accumulator drains the input each time (`Kind::run`).
+    let run = if response {
+        <ResponseAccumulator as Kind>::run
+    } else {
+        <CommandAccumulator as Kind>::run
+    };
     let mut events = 0;
     for _ in 0..n {
-        events += if response {
-            drain!(ResponseAccumulator::new(), black_box(&bytes[..]))
-        } else {
-            drain!(CommandAccumulator::new(), black_box(&bytes[..]))
-        };
+        let (frames, drops) = run(black_box(&bytes[..]));
+        events += frames + drops;
     }
     println!("{events} events");
     ExitCode::SUCCESS

@@ -232,18 +232,7 @@ pub fn measure(ctx: &mut Ctx) -> Result<Measured<Figures>> {
     let examples = util::target_dir().join("release/examples");
     let mut rows = Vec::new();
     for ex in EXAMPLES {
-        proc::run(
-            util::cargo().args([
-                "build",
-                "-q",
-                "--release",
-                "-p",
-                ex.package,
-                "--example",
-                ex.name,
-            ]),
-            Duration::from_secs(45 * 60),
-        )?;
+        proc::build_example(ex.package, ex.name)?;
         let bin = examples.join(ex.name);
         for input in inputs(ctx.quick, ex) {
             rows.push(Row {

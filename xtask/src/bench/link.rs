@@ -456,18 +456,7 @@ pub(super) fn floor_bin() -> PathBuf {
 
 /// Builds the floor client.
 pub(super) fn floor() -> Result<()> {
-    proc::run(
-        util::cargo().args([
-            "build",
-            "-q",
-            "--release",
-            "-p",
-            "roverhat-sim",
-            "--example",
-            FLOOR,
-        ]),
-        Duration::from_secs(20 * 60),
-    )
+    proc::build_example("roverhat-sim", FLOOR)
 }
 
 pub(super) fn venv_python() -> PathBuf {

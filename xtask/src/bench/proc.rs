@@ -195,6 +195,15 @@ pub fn children_cpu() -> (f64, f64) {
     }
 }
 
+/// Builds one example of `package` in release; it lands in
+/// `target/release/examples/`.
+pub fn build_example(package: &str, name: &str) -> Result<()> {
+    run(
+        util::cargo().args(["build", "-q", "--release", "-p", package, "--example", name]),
+        Duration::from_secs(45 * 60),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
